@@ -1,0 +1,96 @@
+"""The ``upright360`` command line: one sub-command per capability, thin wrappers only."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+
+from service import imageio, rotation
+
+Command = Callable[[argparse.Namespace], int]
+
+
+def _rotate(args: argparse.Namespace) -> int:
+    image = imageio.read_image(args.input)
+    if args.pitch_roll is not None:
+        v = rotation.pitch_roll_to_vector(*args.pitch_roll)
+    else:
+        v = rotation.as_unit_vector(args.align if args.align is not None else args.tilt)
+    q = rotation.align_rotation(v)
+    # aligning an image with up vector v is rotate(I, Q(v)); tilting an upright one so that
+    # its up vector becomes v is I_v(d) = I(Q(v) d) = rotate(I, Q(v)^T).
+    matrix = q if args.align is not None else q.T
+    out_hw = (args.height, 2 * args.height) if args.height else None
+    imageio.write_image(
+        args.output, rotation.rotate(image, matrix, out_hw, interpolation=args.interpolation)
+    )
+    print(f"wrote {args.output} (tilt {rotation.tilt_deg(v):.2f} deg)")
+    return 0
+
+
+def _add_rotate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "rotate",
+        help="rotate a panorama: align it to a known up vector, or tilt an upright one",
+        description="Rotate an equirectangular panorama with the rotation core.",
+    )
+    p.add_argument("input")
+    p.add_argument("output")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument(
+        "--align",
+        nargs=3,
+        type=float,
+        metavar=("X", "Y", "Z"),
+        help="the input's up vector; the output is gravity-aligned",
+    )
+    which.add_argument(
+        "--tilt",
+        nargs=3,
+        type=float,
+        metavar=("X", "Y", "Z"),
+        help="make an upright input look as if its up vector were this one",
+    )
+    which.add_argument(
+        "--pitch-roll",
+        nargs=2,
+        type=float,
+        metavar=("PITCH", "ROLL"),
+        help="like --tilt, with the up vector given as pitch and roll in degrees",
+    )
+    p.add_argument("--height", type=int, default=0, help="output height (default: input's)")
+    p.add_argument(
+        "--interpolation", default="bilinear", choices=["nearest", "bilinear", "bicubic", "lanczos"]
+    )
+    p.set_defaults(func=_rotate)
+
+
+def _add_training(sub: argparse._SubParsersAction) -> None:
+    """Training commands (they need the ``train`` extra when they run)."""
+    from training.commands import add_commands
+
+    add_commands(sub)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every sub-command registered."""
+    parser = argparse.ArgumentParser(prog="upright360", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_rotate(sub)
+    _add_training(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``upright360`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, OSError) as exc:
+        print(f"upright360 {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,149 @@
+"""Reading and writing panoramas and depth maps in the project's file formats.
+
+Depth (CONVENTIONS.md): OpenEXR, float32, one channel named ``Y``, metres along the ray, ZIP
+compression, 0 = invalid, never NaN/inf in a file we write; 16-bit PNG depth is millimetres
+(0 = invalid). Colour images are read with their bit depth and channel count kept; channel
+order is RGB(A) everywhere in this project (OpenCV's BGR stays inside this module).
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import cv2
+import numpy as np
+import OpenEXR
+
+DEPTH_CHANNEL = "Y"
+PNG16_MAX_METRES = 65.535
+
+
+def _bgr_to_rgb(image: np.ndarray) -> np.ndarray:
+    if image.ndim == 3 and image.shape[2] == 3:
+        return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    if image.ndim == 3 and image.shape[2] == 4:
+        return cv2.cvtColor(image, cv2.COLOR_BGRA2RGBA)
+    return image
+
+
+def _rgb_to_bgr(image: np.ndarray) -> np.ndarray:
+    # the swaps are their own inverses
+    return _bgr_to_rgb(image)
+
+
+def decode_image(data: bytes) -> np.ndarray:
+    """Decode encoded image bytes (JPEG, PNG, WebP, TIFF, ...) to RGB(A) or grey, bit depth kept.
+
+    Raises ``ValueError`` when OpenCV cannot decode the bytes.
+    """
+    buffer = np.frombuffer(data, dtype=np.uint8)
+    image = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED) if buffer.size else None
+    if image is None:
+        raise ValueError("the data is not an image that OpenCV can decode")
+    return _bgr_to_rgb(image)
+
+
+def read_image(path: str | Path) -> np.ndarray:
+    """Read an image file as RGB(A) or grey with its bit depth; ``ValueError`` if unreadable."""
+    return decode_image(Path(path).read_bytes())
+
+
+def encode_image(image: np.ndarray, ext: str = ".png", quality: int = 95) -> bytes:
+    """Encode an RGB(A) or grey image (``ext`` ".png", ".jpg", ".webp", ".tif")."""
+    params = [cv2.IMWRITE_JPEG_QUALITY, quality] if ext in (".jpg", ".jpeg") else []
+    ok, encoded = cv2.imencode(ext, _rgb_to_bgr(image), params)
+    if not ok:
+        raise ValueError(f"OpenCV could not encode a {image.dtype} {image.shape} image as {ext}")
+    return encoded.tobytes()
+
+
+def write_image(path: str | Path, image: np.ndarray, quality: int = 95) -> None:
+    """Write an RGB(A) or grey image; the format follows the file extension."""
+    path = Path(path)
+    path.write_bytes(encode_image(image, path.suffix.lower(), quality))
+
+
+def _clean_depth(depth: np.ndarray) -> np.ndarray:
+    depth = np.asarray(depth, dtype=np.float32)
+    if depth.ndim == 3 and depth.shape[2] == 1:
+        depth = depth[:, :, 0]
+    if depth.ndim != 2:
+        raise ValueError(f"depth must be (H, W). Got shape {depth.shape}.")
+    clean = np.where(np.isfinite(depth) & (depth > 0), depth, np.float32(0.0))
+    return np.ascontiguousarray(clean, dtype=np.float32)
+
+
+def encode_depth_exr(depth: np.ndarray) -> bytes:
+    """EXR bytes of a depth map in metres (float32, channel ``Y``, ZIP); NaN/inf/<=0 -> 0."""
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    stream = io.BytesIO()
+    OpenEXR.File(header, {DEPTH_CHANNEL: _clean_depth(depth)}).write(stream)
+    return stream.getvalue()
+
+
+def decode_depth_exr(data: bytes) -> np.ndarray:
+    """Depth (H, W) float32 metres from EXR bytes with a ``Y`` channel."""
+    try:
+        exr = OpenEXR.File(io.BytesIO(data), separate_channels=True)
+    except Exception as exc:  # OpenEXR raises its own error types
+        raise ValueError(f"not a readable OpenEXR file: {exc}") from exc
+    channels = exr.channels()
+    if DEPTH_CHANNEL not in channels:
+        raise ValueError(f"EXR has no '{DEPTH_CHANNEL}' channel. Got {sorted(channels)}.")
+    return np.asarray(channels[DEPTH_CHANNEL].pixels, dtype=np.float32)
+
+
+def write_depth_exr(path: str | Path, depth: np.ndarray) -> None:
+    """Write a depth map in metres as EXR (see ``encode_depth_exr``)."""
+    Path(path).write_bytes(encode_depth_exr(depth))
+
+
+def read_depth_exr(path: str | Path) -> np.ndarray:
+    """Read a depth EXR written by ``write_depth_exr`` (or any EXR with a ``Y`` channel)."""
+    return decode_depth_exr(Path(path).read_bytes())
+
+
+def depth_to_png16(depth: np.ndarray) -> np.ndarray:
+    """Depth in metres to uint16 millimetres (0 = invalid; beyond 65.535 m saturates)."""
+    millimetres = np.rint(_clean_depth(depth) * 1000.0)
+    return np.clip(millimetres, 0, 65535).astype(np.uint16)
+
+
+def encode_depth_png16(depth: np.ndarray) -> bytes:
+    """16-bit PNG bytes of a depth map, millimetres."""
+    return encode_image(depth_to_png16(depth), ".png")
+
+
+def decode_depth_png16(data: bytes) -> np.ndarray:
+    """Depth in metres (float32) from 16-bit PNG millimetres."""
+    image = decode_image(data)
+    if image.dtype != np.uint16 or image.ndim != 2:
+        raise ValueError(f"a depth PNG is one 16-bit channel. Got {image.dtype} {image.shape}.")
+    return image.astype(np.float32) / np.float32(1000.0)
+
+
+def encode_depth_npy(depth: np.ndarray) -> bytes:
+    """``.npy`` bytes of a float32 depth map in metres."""
+    stream = io.BytesIO()
+    np.save(stream, _clean_depth(depth), allow_pickle=False)
+    return stream.getvalue()
+
+
+def depth_preview(depth: np.ndarray, max_depth: float | None = None) -> np.ndarray:
+    """A colour RGB uint8 picture of a depth map (near = warm, far = cool, invalid = black).
+
+    Colour follows inverse depth, scaled to the 2nd..98th percentile unless ``max_depth`` is set.
+    """
+    depth = _clean_depth(depth)
+    valid = depth > 0
+    if not valid.any():
+        return np.zeros((*depth.shape, 3), np.uint8)
+    inverse = np.zeros_like(depth)
+    inverse[valid] = 1.0 / depth[valid]
+    low = 1.0 / max_depth if max_depth else float(np.percentile(inverse[valid], 2))
+    high = float(np.percentile(inverse[valid], 98))
+    scaled = np.clip((inverse - low) / max(high - low, 1e-6), 0.0, 1.0)
+    coloured = cv2.applyColorMap((scaled * 255).astype(np.uint8), cv2.COLORMAP_TURBO)
+    coloured[~valid] = 0
+    return cv2.cvtColor(coloured, cv2.COLOR_BGR2RGB)

@@ -1,0 +1,83 @@
+"""File formats: EXR depth (channel Y, float32, ZIP), PNG16 millimetres, colour bit depth."""
+
+from __future__ import annotations
+
+import numpy as np
+import OpenEXR
+import pytest
+
+from service import imageio
+
+
+def test_depth_exr_round_trip_and_header(tmp_path):
+    depth = np.random.default_rng(0).uniform(0.5, 20, (16, 32)).astype(np.float32)
+    depth[0, 0] = np.nan
+    depth[1, 1] = np.inf
+    depth[2, 2] = -1.0
+    path = tmp_path / "d.exr"
+    imageio.write_depth_exr(path, depth)
+    exr = OpenEXR.File(str(path), separate_channels=True)
+    assert list(exr.channels()) == ["Y"]
+    assert exr.header()["compression"] == OpenEXR.ZIP_COMPRESSION
+    back = imageio.read_depth_exr(path)
+    assert back.dtype == np.float32 and back.shape == depth.shape
+    assert back[0, 0] == 0 and back[1, 1] == 0 and back[2, 2] == 0
+    mask = np.ones_like(depth, bool)
+    mask[[0, 1, 2], [0, 1, 2]] = False
+    np.testing.assert_array_equal(back[mask], depth[mask])
+
+
+def test_depth_exr_rejects_garbage_and_wrong_channels():
+    with pytest.raises(ValueError, match="OpenEXR"):
+        imageio.decode_depth_exr(b"not an exr")
+    import io
+
+    stream = io.BytesIO()
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    OpenEXR.File(header, {"Z": np.ones((4, 8), np.float32)}).write(stream)
+    with pytest.raises(ValueError, match="'Y'"):
+        imageio.decode_depth_exr(stream.getvalue())
+
+
+def test_png16_is_millimetres():
+    depth = np.array([[0.0, 1.2345, 70.0, np.nan]], np.float32)
+    png = imageio.depth_to_png16(depth)
+    np.testing.assert_array_equal(png, [[0, 1234, 65535, 0]])
+    back = imageio.decode_depth_png16(imageio.encode_depth_png16(depth))
+    np.testing.assert_allclose(back, [[0, 1.234, 65.535, 0]], atol=1e-6)
+
+
+@pytest.mark.parametrize("ext", [".png", ".tif"])
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+@pytest.mark.parametrize("channels", [None, 3, 4])
+def test_colour_round_trip_keeps_bit_depth_and_rgb_order(tmp_path, ext, dtype, channels):
+    shape = (8, 16) if channels is None else (8, 16, channels)
+    image = np.random.default_rng(1).integers(0, np.iinfo(dtype).max, shape).astype(dtype)
+    path = tmp_path / f"i{ext}"
+    imageio.write_image(path, image)
+    back = imageio.read_image(path)
+    assert back.dtype == dtype
+    np.testing.assert_array_equal(back, image)
+
+
+def test_rgb_order_is_kept():
+    red = np.zeros((4, 8, 3), np.uint8)
+    red[..., 0] = 255
+    back = imageio.decode_image(imageio.encode_image(red, ".png"))
+    assert back[0, 0].tolist() == [255, 0, 0]
+
+
+def test_decode_garbage_raises():
+    with pytest.raises(ValueError, match="decode"):
+        imageio.decode_image(b"\x00\x01garbage")
+    with pytest.raises(ValueError, match="decode"):
+        imageio.decode_image(b"")
+
+
+def test_depth_preview_marks_invalid_black():
+    depth = np.linspace(1, 10, 64, dtype=np.float32).reshape(4, 16)
+    depth[0, 0] = 0
+    preview = imageio.depth_preview(depth)
+    assert preview.shape == (4, 16, 3) and preview.dtype == np.uint8
+    assert preview[0, 0].tolist() == [0, 0, 0]
+    assert not np.array_equal(preview[1, 0], preview[3, 15])
