@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from service import imageio, rotation
+from service import eval_upright, imageio, rotation
 
 Command = Callable[[argparse.Namespace], int]
 
@@ -66,6 +66,27 @@ def _add_rotate(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_rotate)
 
 
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    uvicorn.run(
+        "service.app:create_app",
+        factory=True,
+        host=args.host,
+        port=args.port,
+        workers=args.workers,
+    )
+    return 0
+
+
+def _add_serve(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("serve", help="run the HTTP service with the bundled models")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8000)
+    p.add_argument("--workers", type=int, default=1, help="worker processes")
+    p.set_defaults(func=_serve)
+
+
 def _add_training(sub: argparse._SubParsersAction) -> None:
     """Training commands (they need the ``train`` extra when they run)."""
     from training.commands import add_commands
@@ -73,12 +94,22 @@ def _add_training(sub: argparse._SubParsersAction) -> None:
     add_commands(sub)
 
 
+def _add_synth(sub: argparse._SubParsersAction) -> None:
+    """Synthetic RGB-D panoramas (``service.synthetic``)."""
+    from service.synthetic.cli import add_parser
+
+    add_parser(sub)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every sub-command registered."""
     parser = argparse.ArgumentParser(prog="upright360", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
+    _add_serve(sub)
     _add_rotate(sub)
+    eval_upright.add_parser(sub)
     _add_training(sub)
+    _add_synth(sub)
     return parser
 
 

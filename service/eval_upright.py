@@ -1,0 +1,196 @@
+"""``upright360 eval-upright``: the paper's upright-estimation figures on a folder of panoramas.
+
+Every upright image of the folder is tilted to poses of one Fibonacci lattice
+(``poses.dealt_poses``: ``--poses`` per image, all different), each model estimates the up
+vector, and the angular errors are summarised as in the paper: the share under 1, 2, 5 and 12
+degrees, mean and median, the share of inverted estimates (error > 90 degrees), and the median
+error in each pitch/roll cell (Fig. 5) with its maximum; the percentile curve (Fig. 4) and the
+per-cell maps are written as PNG.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from service import plots, poses, rotation
+from service.progress import progress
+from service.upright import DEFAULT_MODELS_DIR, UprightEstimator
+
+IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
+PITCH_EDGES = np.linspace(-90, 90, 13)  # 15 degree cells
+ROLL_EDGES = np.linspace(-180, 180, 25)
+MIN_CELL_SAMPLES = 3
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One evaluated configuration: a model and whether test-time augmentation is on."""
+
+    label: str
+    model: str
+    augment: bool
+
+
+VARIANTS = {
+    "vectorup": Variant("VectorUp", "upright", False),
+    "vectorup-tta": Variant("VectorUp + TTA", "upright", True),
+    "anglesup": Variant("AnglesUp", "upright-angles", False),
+    "anglesup-tta": Variant("AnglesUp + TTA", "upright-angles", True),
+}
+
+
+def summarise(errors: np.ndarray, vectors: np.ndarray) -> dict:
+    """The paper's statistics of angular errors (degrees) at ground-truth up vectors."""
+    pitch_roll = np.array([rotation.vector_to_pitch_roll(v) for v in vectors])
+    grid = cell_medians(errors, pitch_roll)
+    return {
+        "count": int(errors.size),
+        **{f"under_{t}": float(np.mean(errors < t)) for t in (1, 2, 5, 12)},
+        "mean_deg": float(errors.mean()),
+        "median_deg": float(np.median(errors)),
+        "inverted": float(np.mean(errors > 90)),
+        "max_cell_median_deg": float(np.nanmax(grid)) if np.isfinite(grid).any() else None,
+        "cell_medians": grid,
+    }
+
+
+def cell_medians(errors: np.ndarray, pitch_roll: np.ndarray) -> np.ndarray:
+    """Median error per pitch (rows) x roll (columns) cell; NaN where under 3 samples."""
+    rows = np.clip(np.digitize(pitch_roll[:, 0], PITCH_EDGES) - 1, 0, len(PITCH_EDGES) - 2)
+    cols = np.clip(np.digitize(pitch_roll[:, 1], ROLL_EDGES) - 1, 0, len(ROLL_EDGES) - 2)
+    grid = np.full((len(PITCH_EDGES) - 1, len(ROLL_EDGES) - 1), np.nan)
+    for r in range(grid.shape[0]):
+        for c in range(grid.shape[1]):
+            cell = errors[(rows == r) & (cols == c)]
+            if cell.size >= MIN_CELL_SAMPLES:
+                grid[r, c] = np.median(cell)
+    return grid
+
+
+def image_paths(folder: Path, split: str) -> list[Path]:
+    """Images of ``folder``; with ``split`` validation/train, the SOURCES.tsv split of it."""
+    if split == "all":
+        return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    from service.datasets import real_panoramas, split_real
+
+    train, val = split_real(real_panoramas(folder))
+    return [p.path for p in (val if split == "validation" else train)]
+
+
+def evaluate(args: argparse.Namespace) -> dict:
+    """Run every variant on every tilted image; returns the summaries (and writes figures)."""
+    paths = image_paths(Path(args.images), args.split)
+    if not paths:
+        raise ValueError(f"no images found in {args.images} (split {args.split})")
+    variants = [VARIANTS[name] for name in args.variants]
+    estimators = {
+        v.model: UprightEstimator.from_models_dir(args.models, v.model, args.threads)
+        for v in variants
+    }
+    lattice = poses.dealt_poses(args.poses, len(paths), args.seed)
+    truth, errors = [], {v.label: [] for v in variants}
+    jobs = [(i, k) for i in range(len(paths)) for k in range(args.poses)]
+    current: tuple[int, np.ndarray] | None = None
+    for i, k in progress(jobs, label="eval-upright"):
+        if current is None or current[0] != i:
+            current = (i, poses.load_rgb_panorama(paths[i]))
+        v = lattice[i, k]
+        any_estimator = next(iter(estimators.values()))
+        model_input = poses.tilt(current[1], v, any_estimator.input_hw)
+        truth.append(v)
+        for variant in variants:
+            estimate = estimators[variant.model].estimate(model_input, augment=variant.augment)
+            errors[variant.label].append(rotation.angular_error_deg(estimate.vector, v))
+    truth_arr = np.array(truth)
+    results = {label: summarise(np.array(e), truth_arr) for label, e in errors.items()}
+    write_figures(Path(args.out), results, errors)
+    return results
+
+
+def write_figures(out: Path, results: dict, errors: dict) -> None:
+    """Fig. 4 (percentile vs error), Fig. 5 (median error per pitch/roll cell), results JSON."""
+    out.mkdir(parents=True, exist_ok=True)
+    curve = {}
+    for label, e in errors.items():
+        sorted_e = np.sort(np.asarray(e))
+        curve[label] = (sorted_e, np.linspace(0, 100, sorted_e.size))
+    plots.line_chart(
+        out / "upright_percentiles.png",
+        curve,
+        (0, 20),
+        (0, 100),
+        "angular error (deg)",
+        "percentile",
+        "Upright error percentiles (paper Fig. 4)",
+    )
+    plots.heatmap(
+        out / "upright_cells.png",
+        {k: r["cell_medians"] for k, r in results.items()},
+        PITCH_EDGES,
+        ROLL_EDGES,
+        "pitch -90 (top) .. 90",
+        "roll",
+        "Median error per cell (Fig. 5)",
+        vmax=10.0,
+    )
+    serialisable = {
+        k: {
+            **{m: v for m, v in r.items() if m != "cell_medians"},
+            "cell_medians": np.where(np.isnan(r["cell_medians"]), None, r["cell_medians"]).tolist(),
+        }
+        for k, r in results.items()
+    }
+    (out / "upright_results.json").write_text(json.dumps(serialisable, indent=2))
+
+
+def format_table(results: dict) -> str:
+    """The results as a fixed-width table, one row per variant."""
+    head = (
+        f"{'variant':<16} {'n':>5} {'<1':>6} {'<2':>6} {'<5':>6} {'<12':>6} "
+        f"{'mean':>7} {'median':>7} {'inv':>6} {'maxcell':>8}"
+    )
+    lines = [head]
+    for label, r in results.items():
+        lines.append(
+            f"{label:<16} {r['count']:>5} {100 * r['under_1']:>5.1f}% {100 * r['under_2']:>5.1f}% "
+            f"{100 * r['under_5']:>5.1f}% {100 * r['under_12']:>5.1f}% {r['mean_deg']:>7.2f} "
+            f"{r['median_deg']:>7.2f} {100 * r['inverted']:>5.1f}% "
+            f"{r['max_cell_median_deg'] or float('nan'):>8.2f}"
+        )
+    return "\n".join(lines)
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register ``eval-upright`` on the CLI."""
+    p = sub.add_parser("eval-upright", help="upright accuracy on tilted copies of a folder")
+    p.add_argument("--images", required=True, help="folder of upright panoramas")
+    p.add_argument(
+        "--split",
+        choices=["all", "validation", "train"],
+        default="all",
+        help="with a SOURCES.tsv in the folder: evaluate only that split",
+    )
+    p.add_argument("--poses", type=int, default=112, help="poses per image")
+    p.add_argument(
+        "--variants",
+        nargs="+",
+        choices=sorted(VARIANTS),
+        default=["vectorup", "vectorup-tta", "anglesup", "anglesup-tta"],
+    )
+    p.add_argument("--models", default=str(DEFAULT_MODELS_DIR))
+    p.add_argument("--threads", type=int, default=0)
+    p.add_argument("--seed", type=int, default=12345)
+    p.add_argument("--out", default="eval-upright")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    results = evaluate(args)
+    print(format_table(results))
+    print(f"figures and JSON in {args.out}")
+    return 0

@@ -1,0 +1,156 @@
+"""Upright-vector estimation with an ONNX model and exact test-time augmentation.
+
+The model sees the panorama resized to its manifest's input size. Test-time augmentation runs
+it on column shifts (exact yaw rotations) and left-right mirrors of that input, maps each
+prediction back to the input's frame analytically (``rotation.column_shift_rotation``,
+``rotation.MIRROR``), and combines them robustly. Vectors are unit length in the frame of
+CONVENTIONS.md; angles in degrees.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from service import preprocess, rotation
+from service.manifest import ModelManifest, load_manifest
+from service.sessions import create_session, run_single_output
+
+DEFAULT_MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+TTA_SHIFT_FRACTIONS = (0.0, 0.25, 0.5, 0.75)
+
+
+@dataclass(frozen=True)
+class UprightEstimate:
+    """An estimated up vector with its augmented views.
+
+    ``views``: the (n, 3) per-view estimates mapped back to the input frame. ``spread_deg``:
+    median angle between the views and ``vector``. ``confidence`` in [0, 1] falls with the
+    spread (0.5 at 5 degrees); None without augmentation. ``flipped_suspect``: some views
+    point more than 90 degrees away from the others (up/down confusion).
+    """
+
+    vector: np.ndarray
+    views: np.ndarray
+    spread_deg: float
+    confidence: float | None
+    flipped_suspect: bool
+    model: str
+    inference_ms: float
+
+
+def polar_azimuth_to_vector(angles_deg: np.ndarray) -> np.ndarray:
+    """(N, 2) polar angle from +z and azimuth from +x towards +y, degrees -> (N, 3) unit vectors."""
+    polar, azimuth = np.radians(angles_deg[:, 0]), np.radians(angles_deg[:, 1])
+    return np.stack(
+        [np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth), np.cos(polar)], axis=1
+    )
+
+
+def vector_to_polar_azimuth(vectors: np.ndarray) -> np.ndarray:
+    """Inverse of ``polar_azimuth_to_vector``: polar in [0, 180], azimuth in [0, 360)."""
+    v = vectors / np.linalg.norm(vectors, axis=-1, keepdims=True)
+    polar = np.degrees(np.arccos(np.clip(v[..., 2], -1.0, 1.0)))
+    azimuth = np.degrees(np.arctan2(v[..., 1], v[..., 0])) % 360.0
+    return np.stack([polar, azimuth], axis=-1)
+
+
+def augmented_views(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The 4 column shifts x 2 mirrors of an (H, W, 3) model input.
+
+    Returns (views (8, H, W, 3), back (8, 3, 3)) with ``back[k] @ v_view = v_input``.
+    """
+    width = image.shape[1]
+    views, back = [], []
+    for fraction in TTA_SHIFT_FRACTIONS:
+        shift = round(fraction * width)
+        shifted = np.roll(image, shift, axis=1)
+        to_view = rotation.column_shift_rotation(shift, width)
+        for mirrored in (False, True):
+            views.append(shifted[:, ::-1] if mirrored else shifted)
+            forward = rotation.MIRROR @ to_view if mirrored else to_view
+            back.append(np.linalg.inv(forward))
+    return np.stack(views), np.stack(back)
+
+
+def combine_views(vectors: np.ndarray) -> tuple[np.ndarray, float, bool]:
+    """Robust mean direction of (n, 3) unit vectors: (vector, spread in degrees, flipped).
+
+    Starts from the normalised mean of the views in the majority hemisphere, then reweights
+    twice with weights 1 / (1 + (angle / 2 deg)^2), so outliers pull little.
+    """
+    pairwise = vectors @ vectors.T
+    majority = (pairwise > 0).sum(axis=1)
+    anchor = vectors[int(np.argmax(majority))]
+    flipped = bool(np.any(vectors @ anchor < 0))
+    agree = vectors[vectors @ anchor >= 0]
+    estimate = rotation.as_unit_vector(agree.mean(axis=0))
+    for _ in range(2):
+        angles = rotation.angular_error_deg(agree, estimate)
+        weights = 1.0 / (1.0 + (np.asarray(angles) / 2.0) ** 2)
+        estimate = rotation.as_unit_vector((agree * weights[:, None]).sum(axis=0))
+    spread = float(np.median(rotation.angular_error_deg(vectors, estimate)))
+    return estimate, spread, flipped
+
+
+class UprightEstimator:
+    """An ONNX upright model (VectorUp or AnglesUp) with its manifest."""
+
+    def __init__(self, manifest: ModelManifest, threads: int = 0) -> None:
+        if manifest.task != "upright":
+            raise ValueError(f"{manifest.path}: manifest task is {manifest.task!r}, not 'upright'")
+        kind = manifest.output.get("kind")
+        if kind not in ("unit_vector", "polar_azimuth_deg"):
+            raise ValueError(f"{manifest.path}: unknown upright output kind {kind!r}")
+        self.manifest = manifest
+        self.session = create_session(manifest, threads)
+
+    @classmethod
+    def from_models_dir(
+        cls, models_dir: str | Path = DEFAULT_MODELS_DIR, name: str = "upright", threads: int = 0
+    ) -> UprightEstimator:
+        """Load ``<models_dir>/<name>.json`` and the ONNX file it names."""
+        return cls(load_manifest(Path(models_dir) / f"{name}.json"), threads)
+
+    @property
+    def input_hw(self) -> tuple[int, int]:
+        return self.manifest.input.height, self.manifest.input.width
+
+    def model_input(self, image: np.ndarray) -> np.ndarray:
+        """Any decoded panorama -> RGB uint8 at the model's input size (area downscale)."""
+        return preprocess.resize_for_model(preprocess.to_rgb8(image), self.input_hw)
+
+    def predict(self, inputs: np.ndarray) -> np.ndarray:
+        """Unit vectors (N, 3) for (N, H, W, 3) uint8 inputs already at the model's size."""
+        spec = self.manifest.input
+        raw = run_single_output(
+            self.session, self.manifest, preprocess.normalise(inputs, spec.mean, spec.std)
+        ).astype(np.float64)
+        if self.manifest.output["kind"] == "polar_azimuth_deg":
+            raw = polar_azimuth_to_vector(raw)
+        return raw / np.linalg.norm(raw, axis=1, keepdims=True).clip(1e-12)
+
+    def estimate(self, image: np.ndarray, augment: bool = True) -> UprightEstimate:
+        """The up vector of a panorama (any size, 2:1); ``augment`` = 8-view TTA."""
+        model_input = self.model_input(image)
+        start = time.perf_counter()
+        if augment:
+            views, back = augmented_views(model_input)
+            vectors = np.einsum("kij,kj->ki", back, self.predict(views))
+            vector, spread, flipped = combine_views(vectors)
+        else:
+            vectors = self.predict(model_input[None])
+            vector, spread, flipped = vectors[0], 0.0, False
+        elapsed = (time.perf_counter() - start) * 1000.0
+        return UprightEstimate(
+            vector=vector,
+            views=vectors,
+            spread_deg=spread,
+            confidence=float(1.0 / (1.0 + (spread / 5.0) ** 2)) if augment else None,
+            flipped_suspect=flipped,
+            model=self.manifest.name,
+            inference_ms=elapsed,
+        )

@@ -1,0 +1,83 @@
+"""eval-upright: statistics match hand-computed values; the command writes its figures."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from service import eval_upright, imageio
+from service import rotation as rc
+
+
+def test_summary_statistics_by_hand():
+    errors = np.array([0.5, 1.5, 3.0, 10.0, 100.0, 4.0])
+    vectors = np.tile([0.0, 0.0, 1.0], (6, 1))
+    s = eval_upright.summarise(errors, vectors)
+    assert s["under_1"] == pytest.approx(1 / 6)
+    assert s["under_2"] == pytest.approx(2 / 6)
+    assert s["under_5"] == pytest.approx(4 / 6)
+    assert s["under_12"] == pytest.approx(5 / 6)
+    assert s["inverted"] == pytest.approx(1 / 6)
+    assert s["median_deg"] == pytest.approx(3.5)
+    # all six sit in the pitch 0 / roll 0 cell: its median is the overall median
+    assert s["max_cell_median_deg"] == pytest.approx(3.5)
+
+
+def test_cell_medians_place_samples_by_pitch_and_roll():
+    pitch_roll = np.array([[-80.0, -170.0]] * 3 + [[40.0, 100.0]] * 3 + [[0.0, 0.0]] * 2)
+    errors = np.array([1.0, 2.0, 3.0, 7.0, 8.0, 9.0, 50.0, 60.0])
+    grid = eval_upright.cell_medians(errors, pitch_roll)
+    assert grid[0, 0] == 2.0
+    row = np.digitize(40.0, eval_upright.PITCH_EDGES) - 1
+    col = np.digitize(100.0, eval_upright.ROLL_EDGES) - 1
+    assert grid[row, col] == 8.0
+    assert np.isnan(grid[6, 12])  # two samples only: not enough for a cell
+    assert np.sum(~np.isnan(grid)) == 2
+
+
+@pytest.mark.slow
+def test_eval_upright_command_end_to_end(tmp_path):
+    """A real exported model on real files: the figures and the JSON come out consistent."""
+    import torch
+
+    from service.cli import main
+    from training.export import export_upright
+    from training.upright_model import UprightNet
+
+    torch.manual_seed(0)
+    models = tmp_path / "models"
+    export_upright(
+        UprightNet("vector"), models / "upright.onnx", (221, 442), {"samples": 0, "best": 0}
+    )
+    images = tmp_path / "images"
+    images.mkdir()
+    d = rc.equirect_directions(128, 256)
+    for k in range(2):
+        sky = (0.5 + 0.5 * d[..., 2:3] * [1.0, 0.8 - 0.3 * k, 0.3]) * 255
+        imageio.write_image(images / f"p{k}.png", sky.astype(np.uint8))
+    out = tmp_path / "out"
+    code = main(
+        [
+            "eval-upright",
+            "--images",
+            str(images),
+            "--poses",
+            "3",
+            "--models",
+            str(models),
+            "--variants",
+            "vectorup",
+            "vectorup-tta",
+            "--out",
+            str(out),
+        ]
+    )
+    assert code == 0
+    results = json.loads((out / "upright_results.json").read_text())
+    assert set(results) == {"VectorUp", "VectorUp + TTA"}
+    assert results["VectorUp"]["count"] == 6
+    assert results["VectorUp"]["max_cell_median_deg"] is None  # 6 poses: no cell has 3
+    for name in ("upright_percentiles.png", "upright_cells.png"):
+        assert imageio.read_image(out / name).shape[2] == 3

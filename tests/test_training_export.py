@@ -1,0 +1,59 @@
+"""The exported ONNX graphs compute what the torch models compute, and the wrapper reads them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from service import preprocess, rotation
+from service.manifest import load_manifest
+from service.upright import UprightEstimator
+from training.export import export_upright
+from training.upright_model import UprightNet
+
+
+@pytest.mark.parametrize("kind", ["vector", "angles"])
+def test_onnx_runtime_agrees_with_torch(tmp_path, kind):
+    torch.manual_seed(0)
+    model = UprightNet(kind).eval()
+    hw = (64, 128)
+    path = tmp_path / f"upright-{kind}.onnx"
+    export_upright(model, path, hw, {"samples": 0, "best": 0.0})
+    estimator = UprightEstimator(load_manifest(path.with_suffix(".json")))
+    rng = np.random.default_rng(1)
+    images = rng.integers(0, 256, (3, *hw, 3), dtype=np.uint8)
+    with torch.no_grad():
+        expected = model(torch.from_numpy(preprocess.normalise(images))).numpy()
+    if kind == "angles":
+        from service.upright import polar_azimuth_to_vector
+
+        expected = polar_azimuth_to_vector(expected.astype(np.float64))
+    got = estimator.predict(images)  # also checks the dynamic batch (3)
+    errors = rotation.angular_error_deg(
+        got, expected / np.linalg.norm(expected, axis=1, keepdims=True)
+    )
+    assert np.max(errors) < 1e-3
+
+
+def test_vector_model_output_is_unit_and_loss_is_two_minus_two_cos():
+    from training.upright_model import vector_loss
+
+    model = UprightNet("vector").eval()
+    with torch.no_grad():
+        out = model(torch.zeros(2, 3, 64, 128))
+    np.testing.assert_allclose(out.norm(dim=1).numpy(), 1.0, atol=1e-6)
+    a = torch.tensor([[0.0, 0.0, 1.0]])
+    b = torch.tensor([[np.sin(0.3), 0.0, np.cos(0.3)]], dtype=torch.float32)
+    assert float(vector_loss(a, b)) == pytest.approx(2 * (1 - np.cos(0.3)), rel=1e-5)
+
+
+def test_frozen_blocks_do_not_train():
+    model = UprightNet("vector", frozen_blocks=5)
+    frozen = [p for p in model.encoder.stem.parameters()] + [
+        p for b in model.encoder.blocks[:5] for p in b.parameters()
+    ]
+    assert frozen and not any(p.requires_grad for p in frozen)
+    assert all(p.requires_grad for p in model.encoder.blocks[5].parameters())
+    model.train()
+    assert not model.encoder.stem.training and model.encoder.blocks[5].training

@@ -1,0 +1,76 @@
+"""Upright estimation helpers: angle parametrisation, TTA view maps, robust combination."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from service import rotation as rc
+from service import upright
+
+
+def test_polar_azimuth_round_trip_and_axes():
+    np.testing.assert_allclose(
+        upright.polar_azimuth_to_vector(np.array([[0.0, 123.0]])), [[0, 0, 1]], atol=1e-12
+    )
+    np.testing.assert_allclose(
+        upright.polar_azimuth_to_vector(np.array([[90.0, 90.0]])), [[0, 1, 0]], atol=1e-12
+    )
+    v = rc.fibonacci_upright_vectors(100)
+    np.testing.assert_allclose(
+        upright.polar_azimuth_to_vector(upright.vector_to_polar_azimuth(v)), v, atol=1e-12
+    )
+    angles = upright.vector_to_polar_azimuth(v)
+    assert angles[:, 0].min() >= 0 and angles[:, 0].max() <= 180
+    assert angles[:, 1].min() >= 0 and angles[:, 1].max() < 360
+
+
+def spot_image(v: np.ndarray, height: int = 64) -> np.ndarray:
+    d = rc.equirect_directions(height, 2 * height)
+    spot = (d @ v > math.cos(math.radians(8))).astype(np.uint8) * 255
+    return np.repeat(spot[..., None], 3, axis=2)
+
+
+def spot_direction(image: np.ndarray) -> np.ndarray:
+    """An oracle 'model': the centroid direction of the bright spot."""
+    height = image.shape[0]
+    d = rc.equirect_directions(height, 2 * height)
+    w = image[..., 0].astype(float) * np.cos(rc.latitudes(height))[:, None]
+    return rc.as_unit_vector((d * w[..., None]).sum(axis=(0, 1)))
+
+
+def test_augmented_views_map_predictions_back_to_the_input_frame():
+    v = rc.as_unit_vector([0.5, 0.3, 0.81])
+    views, back = upright.augmented_views(spot_image(v))
+    assert views.shape == (8, 64, 128, 3) and back.shape == (8, 3, 3)
+    mapped = np.array([b @ spot_direction(view) for view, b in zip(views, back, strict=True)])
+    errors = rc.angular_error_deg(mapped, v)
+    assert np.max(errors) < 1.5
+    # the views really differ: without mapping back they disagree by tens of degrees
+    raw = np.array([spot_direction(view) for view in views])
+    assert np.max(rc.angular_error_deg(raw, v)) > 20
+
+
+def test_combine_views_is_robust_and_flags_flips():
+    rng = np.random.default_rng(0)
+    v = rc.as_unit_vector([0.1, -0.2, 0.97])
+    noisy = np.array([rc.as_unit_vector(v + rng.normal(0, 0.01, 3)) for _ in range(7)])
+    outlier = rc.as_unit_vector([1.0, 0.0, 0.0])
+    estimate, spread, flipped = upright.combine_views(np.vstack([noisy, outlier]))
+    assert rc.angular_error_deg(estimate, v) < 1.5
+    assert not flipped and spread < 2.0
+    estimate, spread, flipped = upright.combine_views(np.vstack([noisy, -v]))
+    assert flipped
+    assert rc.angular_error_deg(estimate, v) < 1.5
+    mean_pull = rc.as_unit_vector(np.vstack([noisy, outlier]).mean(axis=0))
+    assert rc.angular_error_deg(mean_pull, v) > 5  # a plain mean is not robust
+
+
+@pytest.mark.parametrize("bad", [np.zeros((5, 5), np.float64), np.zeros((4, 8, 5), np.uint8)])
+def test_preprocess_rejects_bad_images(bad):
+    from service import preprocess
+
+    with pytest.raises(ValueError):
+        preprocess.to_rgb8(bad)

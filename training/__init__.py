@@ -1,0 +1,1 @@
+"""Training code that produces the ONNX models in ``models/`` (needs the ``train`` extra)."""

@@ -1,0 +1,53 @@
+"""Training sub-commands of the ``upright360`` CLI; torch is imported only when one runs."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _size(text: str) -> tuple[int, int]:
+    width, height = (int(x) for x in text.lower().split("x"))
+    return height, width
+
+
+def add_train_upright(sub: argparse._SubParsersAction) -> None:
+    """Register ``train-upright`` on the CLI."""
+    p = sub.add_parser("train-upright", help="train the upright model (needs the train extra)")
+    p.add_argument("--data", required=True, help="real panoramas folder with SOURCES.tsv")
+    p.add_argument("--kind", choices=["vector", "angles"], default="vector")
+    p.add_argument(
+        "--head",
+        choices=["sphere", "gap"],
+        default="sphere",
+        help="VectorUp's regression layer (AnglesUp always uses gap)",
+    )
+    p.add_argument("--workdir", default=None, help="default ~/.cache/upright360/upright-KIND")
+    p.add_argument("--input-size", type=_size, default=(221, 442), help="WxH, default 442x221")
+    p.add_argument("--real-poses", type=int, default=240, help="poses per real train panorama")
+    p.add_argument("--synthetic", type=int, default=800, help="synthetic scenes")
+    p.add_argument("--synthetic-poses", type=int, default=4, help="poses per synthetic scene")
+    p.add_argument("--synthetic-height", type=int, default=512)
+    p.add_argument("--val-poses", type=int, default=24, help="poses per validation panorama")
+    p.add_argument("--batch-size", type=int, default=16)
+    p.add_argument("--epoch-samples", type=int, default=2000, help="samples between validations")
+    p.add_argument("--max-samples", type=int, default=60000)
+    p.add_argument("--max-minutes", type=float, default=0.0, help="stop early (0: no limit)")
+    p.add_argument("--lr-new", type=float, default=1e-2)
+    p.add_argument("--lr-pretrained", type=float, default=1e-3)
+    p.add_argument("--frozen-blocks", type=int, default=5)
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: all cores)")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--export", default=None, help="write the best model as ONNX here at the end")
+    p.set_defaults(func=_run_upright)
+
+
+def _run_upright(args: argparse.Namespace) -> int:
+    from training.upright_train import run
+
+    return run(args)
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Register every training command."""
+    add_train_upright(sub)

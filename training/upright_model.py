@@ -1,0 +1,112 @@
+"""VectorUp and AnglesUp: one backbone, two output parametrisations (paper, section III-A).
+
+VectorUp regresses three numbers normalised to a unit vector, loss ||v/|v| - v_gt||^2 =
+2(1 - cos). AnglesUp (Deep360Up style) regresses the polar angle in [0, 180) and the azimuth in
+[0, 360), both scaled to [0, 1), with a mean squared error: the circularity problem is real.
+
+VectorUp's regression layer can read the feature map in two ways:
+- ``gap``: global average pooling + a linear layer with three outputs (the paper's head);
+- ``sphere``: a 1x1 convolution gives, at every feature cell, three numbers in that cell's
+  local frame (east, north, outward direction, from ``rotation.equirect_directions``), and the
+  head sums them over the sphere weighted by the cells' solid angle. It is still one linear
+  layer with three outputs, but it knows where each cell looks, so a column shift or a mirror
+  of the input moves its output exactly as it moves the true up vector.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from service import rotation
+from training.backbone import Lite0Encoder
+
+
+def cell_frames(feature_hw: tuple[int, int]) -> torch.Tensor:
+    """(3, 3, h, w): for each cell of an h x w equirectangular feature grid, the unit vectors
+    east, north and outward (rows of the 3x3), each weighted by the cell's cos(latitude)."""
+    d = rotation.equirect_directions(*feature_hw)
+    north = rotation.UP - d[..., 2:3] * d
+    north /= np.linalg.norm(north, axis=-1, keepdims=True)
+    east = np.cross(north, d)
+    weight = np.sqrt(np.clip(1.0 - d[..., 2:3] ** 2, 0.0, None))
+    frames = np.stack([east, north, d], axis=-2) * weight[..., None] / weight.sum()
+    return torch.from_numpy(frames.transpose(2, 3, 0, 1).astype(np.float32))
+
+
+class SphericalHead(nn.Module):
+    """Per-cell three-vectors in local frames, summed over the sphere: (N, C, h, w) -> (N, 3)."""
+
+    def __init__(self, channels: int, feature_hw: tuple[int, int]) -> None:
+        super().__init__()
+        self.conv = nn.Conv2d(channels, 3, kernel_size=1)
+        self.register_buffer("frames", cell_frames(feature_hw))
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        local = self.conv(features)  # (N, 3, h, w): east, north, outward components
+        return torch.einsum("nkhw,kjhw->nj", local, self.frames)
+
+
+class UprightNet(nn.Module):
+    """Encoder + global average pooling + dropout + one linear regression layer.
+
+    ``kind`` "vector": output (N, 3) unit vectors. ``kind`` "angles": output (N, 2) degrees
+    (polar, azimuth) in the exported graph; ``raw`` gives the [0, 1)-scaled training output.
+    """
+
+    def __init__(
+        self,
+        kind: str = "vector",
+        frozen_blocks: int = 5,
+        dropout: float = 0.2,
+        head: str = "sphere",
+        input_hw: tuple[int, int] = (221, 442),
+    ) -> None:
+        super().__init__()
+        if kind not in ("vector", "angles"):
+            raise ValueError(f"kind must be 'vector' or 'angles'. Got {kind!r}.")
+        if head not in ("gap", "sphere") or (kind == "angles" and head != "gap"):
+            raise ValueError(f"head must be 'gap' or 'sphere' ('gap' for angles). Got {head!r}.")
+        self.kind, self.head = kind, head
+        self.encoder = Lite0Encoder(frozen_blocks)
+        self.dropout = nn.Dropout(dropout)
+        channels = Lite0Encoder.channels[-1]
+        if head == "sphere":
+            with torch.no_grad():
+                feature_hw = tuple(self.encoder.eval()(torch.zeros(1, 3, *input_hw))[-1].shape[2:])
+            self.regressor = SphericalHead(channels, feature_hw)
+        else:
+            self.regressor = nn.Linear(channels, 3 if kind == "vector" else 2)
+        self.register_buffer("angle_scale", torch.tensor([180.0, 360.0]))
+
+    def raw(self, x: torch.Tensor) -> torch.Tensor:
+        """The regression layer's output before normalisation / degree scaling."""
+        features = self.dropout(self.encoder(x)[-1])
+        if self.head == "sphere":
+            return self.regressor(features)
+        return self.regressor(features.mean(dim=(2, 3)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out = self.raw(x)
+        if self.kind == "vector":
+            return out / out.norm(dim=1, keepdim=True).clamp_min(1e-8)
+        return out * self.angle_scale
+
+    def parameter_groups(self, lr_new: float, lr_pretrained: float) -> list[dict]:
+        """Layer-dependent learning rates: the new regression layer and the pretrained rest."""
+        pretrained = [p for p in self.encoder.parameters() if p.requires_grad]
+        return [
+            {"params": list(self.regressor.parameters()), "lr": lr_new},
+            {"params": pretrained, "lr": lr_pretrained},
+        ]
+
+
+def vector_loss(predicted_unit: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Mean of ||v/|v| - v_gt||^2 = 2(1 - cos theta)."""
+    return ((predicted_unit - target) ** 2).sum(dim=1).mean()
+
+
+def angles_loss(raw_scaled: torch.Tensor, target_scaled: torch.Tensor) -> torch.Tensor:
+    """Mean squared error on (polar / 180, azimuth / 360), as Deep360Up regresses angles."""
+    return ((raw_scaled - target_scaled) ** 2).sum(dim=1).mean()
