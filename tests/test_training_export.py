@@ -16,8 +16,8 @@ from training.upright_model import UprightNet
 @pytest.mark.parametrize("kind", ["vector", "angles"])
 def test_onnx_runtime_agrees_with_torch(tmp_path, kind):
     torch.manual_seed(0)
-    model = UprightNet(kind).eval()
     hw = (64, 128)
+    model = UprightNet(kind, input_hw=hw).eval()
     path = tmp_path / f"upright-{kind}.onnx"
     export_upright(model, path, hw, {"samples": 0, "best": 0.0})
     estimator = UprightEstimator(load_manifest(path.with_suffix(".json")))
@@ -39,7 +39,7 @@ def test_onnx_runtime_agrees_with_torch(tmp_path, kind):
 def test_vector_model_output_is_unit_and_loss_is_two_minus_two_cos():
     from training.upright_model import vector_loss
 
-    model = UprightNet("vector").eval()
+    model = UprightNet("vector", input_hw=(64, 128)).eval()
     with torch.no_grad():
         out = model(torch.zeros(2, 3, 64, 128))
     np.testing.assert_allclose(out.norm(dim=1).numpy(), 1.0, atol=1e-6)
@@ -57,3 +57,19 @@ def test_frozen_blocks_do_not_train():
     assert all(p.requires_grad for p in model.encoder.blocks[5].parameters())
     model.train()
     assert not model.encoder.stem.training and model.encoder.blocks[5].training
+
+
+def test_spherical_head_turns_with_a_yaw_of_its_features():
+    from training.upright_model import SphericalHead
+
+    torch.manual_seed(2)
+    head = SphericalHead(8, (6, 12)).eval()
+    features = torch.randn(1, 8, 6, 12)
+    with torch.no_grad():
+        out = head(features)[0].numpy()
+        shifted = head(torch.roll(features, 2, dims=3))[0].numpy()
+    np.testing.assert_allclose(shifted, rotation.column_shift_rotation(2, 12) @ out, atol=1e-5)
+    # the weights see direction: the same features in other rows give another vector
+    with torch.no_grad():
+        flipped = head(torch.flip(features, dims=[2]))[0].numpy()
+    assert np.abs(flipped - out).max() > 1e-3

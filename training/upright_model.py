@@ -9,8 +9,8 @@ VectorUp's regression layer can read the feature map in two ways:
 - ``sphere``: a 1x1 convolution gives, at every feature cell, three numbers in that cell's
   local frame (east, north, outward direction, from ``rotation.equirect_directions``), and the
   head sums them over the sphere weighted by the cells' solid angle. It is still one linear
-  layer with three outputs, but it knows where each cell looks, so a column shift or a mirror
-  of the input moves its output exactly as it moves the true up vector.
+  layer with three outputs, but it knows where each cell looks: shifting the features by whole
+  cells turns its output about z exactly as the same yaw turns the true up vector.
 """
 
 from __future__ import annotations
@@ -60,12 +60,13 @@ class UprightNet(nn.Module):
         kind: str = "vector",
         frozen_blocks: int = 5,
         dropout: float = 0.2,
-        head: str = "sphere",
+        head: str | None = None,
         input_hw: tuple[int, int] = (221, 442),
     ) -> None:
         super().__init__()
         if kind not in ("vector", "angles"):
             raise ValueError(f"kind must be 'vector' or 'angles'. Got {kind!r}.")
+        head = head or ("sphere" if kind == "vector" else "gap")
         if head not in ("gap", "sphere") or (kind == "angles" and head != "gap"):
             raise ValueError(f"head must be 'gap' or 'sphere' ('gap' for angles). Got {head!r}.")
         self.kind, self.head = kind, head

@@ -124,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     torch.manual_seed(args.seed)
     train_caches, val_cache = build_caches(args, workdir)
 
-    head = args.head if args.kind == "vector" else "gap"
+    head = args.head if args.kind == "vector" else None
     model = UprightNet(
         args.kind, frozen_blocks=args.frozen_blocks, head=head, input_hw=args.input_size
     ).to(args.device)
