@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from service import eval_upright, imageio, rotation
+from service import eval_depth, eval_upright, imageio, rotation
 
 Command = Callable[[argparse.Namespace], int]
 
@@ -108,6 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_serve(sub)
     _add_rotate(sub)
     eval_upright.add_parser(sub)
+    eval_depth.add_parser(sub)
     _add_training(sub)
     _add_synth(sub)
     return parser

@@ -48,6 +48,34 @@ def _run_upright(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def add_train_depth(sub: argparse._SubParsersAction) -> None:
+    """Register ``train-depth`` on the CLI."""
+    p = sub.add_parser("train-depth", help="train the 360 depth model (needs the train extra)")
+    p.add_argument("--workdir", default=None, help="default ~/.cache/upright360/depth")
+    p.add_argument("--height", type=int, default=256, help="input height; width is twice")
+    p.add_argument("--scenes", type=int, default=3000, help="synthetic training scenes")
+    p.add_argument("--val-scenes", type=int, default=64)
+    p.add_argument("--kind", choices=["indoor", "outdoor", "mixed"], default="mixed")
+    p.add_argument("--batch-size", type=int, default=8)
+    p.add_argument("--epoch-samples", type=int, default=1000, help="samples between validations")
+    p.add_argument("--max-samples", type=int, default=30000)
+    p.add_argument("--max-minutes", type=float, default=0.0, help="stop early (0: no limit)")
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--frozen-blocks", type=int, default=5)
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: all cores)")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--export", default=None, help="write the best model as ONNX here at the end")
+    p.set_defaults(func=_run_depth)
+
+
+def _run_depth(args: argparse.Namespace) -> int:
+    from training.depth_train import run
+
+    return run(args)
+
+
 def add_commands(sub: argparse._SubParsersAction) -> None:
     """Register every training command."""
     add_train_upright(sub)
+    add_train_depth(sub)

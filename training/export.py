@@ -69,3 +69,27 @@ def export_upright(model: torch.nn.Module, path: Path, hw: tuple[int, int], stat
             },
         },
     )
+
+
+def export_depth(model: torch.nn.Module, path: Path, hw: tuple[int, int], state: dict) -> None:
+    """Export a ``DepthNet`` (output ``depth``, metres along the ray) and its manifest."""
+    export_onnx(model, path, hw, "depth")
+    write_manifest(
+        path.with_suffix(".json"),
+        {
+            "name": "upright360-depth",
+            "task": "depth",
+            "file": path.name,
+            "input": input_spec(hw),
+            "output": {
+                "name": "depth",
+                "kind": "depth",
+                "metric": True,
+                "unit": "metres along the ray",
+                "valid_range": [0.1, 50.0],
+                "scale": 1.0,
+            },
+            "model_card": "DEPTH_MODEL_CARD.md",
+            "training": {"samples": state["samples"], "best_val_abs_rel": state["best"]},
+        },
+    )

@@ -20,8 +20,14 @@ import torch
 from service import datasets, preprocess, rotation
 from service.upright import vector_to_polar_azimuth
 from training import augment, upright_data
+from training.checkpoint import Checkpoints
 from training.export import export_upright
 from training.upright_model import UprightNet, angles_loss, vector_loss
+
+
+def _plain(args: argparse.Namespace) -> dict:
+    """The command line as saved in checkpoints (without the handler)."""
+    return {k: v for k, v in vars(args).items() if k != "func"}
 
 
 def _tensor(images: np.ndarray, device: str) -> torch.Tensor:
@@ -133,16 +139,12 @@ def run(args: argparse.Namespace) -> int:
     )
     scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, factor=0.1, patience=10)
     rng = np.random.default_rng(args.seed)
-    state = {"samples": 0, "best": math.inf, "history": []}
-    last, best = workdir / "last.pt", workdir / "best.pt"
-    if last.is_file():
-        checkpoint = torch.load(last, map_location=args.device, weights_only=False)
-        model.load_state_dict(checkpoint["model"])
-        optimizer.load_state_dict(checkpoint["optimizer"])
-        scheduler.load_state_dict(checkpoint["scheduler"])
-        rng.bit_generator.state = checkpoint["rng"]
-        state = checkpoint["state"]
-        print(f"resumed from {last} at {state['samples']} samples", flush=True)
+    checkpoints = Checkpoints(workdir)
+    state = checkpoints.resume(model, optimizer, scheduler, rng, args.device)
+    if state is None:
+        state = {"samples": 0, "best": math.inf, "history": []}
+    else:
+        print(f"resumed from {checkpoints.last} at {state['samples']} samples", flush=True)
 
     stream = mixed_batches(train_caches, args.batch_size, rng)
     started = time.monotonic()
@@ -172,23 +174,14 @@ def run(args: argparse.Namespace) -> int:
         log.write(json.dumps(record) + "\n")
         log.flush()
         print(json.dumps(record), flush=True)
-        checkpoint = {
-            "model": model.state_dict(),
-            "optimizer": optimizer.state_dict(),
-            "scheduler": scheduler.state_dict(),
-            "rng": rng.bit_generator.state,
-            "state": state,
-            "args": {k: v for k, v in vars(args).items() if k != "func"},
-        }
-        if metrics["mean_deg"] < state["best"]:
-            state["best"] = metrics["mean_deg"]
-            torch.save(checkpoint, best)
-        torch.save(checkpoint, last)
+        improved = metrics["mean_deg"] < state["best"]
+        state["best"] = min(state["best"], metrics["mean_deg"])
+        checkpoints.save(model, optimizer, scheduler, rng, state, _plain(args), improved)
         if args.max_minutes and (time.monotonic() - started) / 60 > args.max_minutes:
             print("stopping: --max-minutes reached", flush=True)
             break
     if args.export:
-        model.load_state_dict(torch.load(best, map_location="cpu", weights_only=False)["model"])
+        checkpoints.load_best(model)
         export_upright(model.cpu(), Path(args.export), args.input_size, state)
         print(f"exported {args.export}", flush=True)
     return 0

@@ -1,0 +1,102 @@
+"""A small typed httpx client for the upright360 API, sync and async.
+
+    with UprightClient("http://127.0.0.1:8000") as client:
+        result = client.upright("pano.jpg")
+        print(result.upright, result.tilt_deg)
+
+Errors come back as ``ApiClientError`` with the server's status, code and message.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+from service.schemas import UprightResponse
+
+ImageInput = str | Path | bytes
+
+
+class ApiClientError(Exception):
+    """A non-2xx answer: ``status``, ``code`` (stable) and ``message`` (human)."""
+
+    def __init__(self, status: int, code: str, message: str) -> None:
+        super().__init__(f"{status} {code}: {message}")
+        self.status, self.code, self.message = status, code, message
+
+
+def _files(image: ImageInput) -> dict[str, tuple[str, bytes]]:
+    if isinstance(image, bytes):
+        return {"image": ("image", image)}
+    path = Path(image)
+    return {"image": (path.name, path.read_bytes())}
+
+
+def _check(response: httpx.Response) -> httpx.Response:
+    if response.is_success:
+        return response
+    try:
+        error = response.json()["error"]
+        raise ApiClientError(response.status_code, error["code"], error["message"])
+    except (ValueError, KeyError, TypeError):
+        raise ApiClientError(response.status_code, "http_error", response.text[:200]) from None
+
+
+def _params(options: dict[str, Any]) -> dict[str, Any]:
+    return {
+        k: (str(v).lower() if isinstance(v, bool) else v)
+        for k, v in options.items()
+        if v is not None
+    }
+
+
+class UprightClient:
+    """Synchronous client; ``timeout`` in seconds."""
+
+    def __init__(self, base_url: str, timeout: float = 120.0) -> None:
+        self._http = httpx.Client(base_url=base_url, timeout=timeout)
+
+    def __enter__(self) -> UprightClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._http.close()
+
+    def upright(self, image: ImageInput, **options: Any) -> UprightResponse:
+        """POST /upright (JSON answer). Options: model, augment."""
+        response = self._http.post("/upright", files=_files(image), params=_params(options))
+        return UprightResponse.model_validate(_check(response).json())
+
+    def aligned_image(self, image: ImageInput, image_format: str = "jpeg", **options: Any) -> bytes:
+        """POST /upright?output=image: the gravity-aligned panorama, encoded."""
+        params = _params({**options, "output": "image", "image_format": image_format})
+        return _check(self._http.post("/upright", files=_files(image), params=params)).content
+
+    def get(self, path: str) -> httpx.Response:
+        """GET a plain endpoint (/healthz, /readyz, /metrics, /models), checked."""
+        return _check(self._http.get(path))
+
+
+class AsyncUprightClient:
+    """Asynchronous twin of ``UprightClient`` for concurrent callers."""
+
+    def __init__(self, base_url: str, timeout: float = 120.0) -> None:
+        self._http = httpx.AsyncClient(base_url=base_url, timeout=timeout)
+
+    async def __aenter__(self) -> AsyncUprightClient:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self._http.aclose()
+
+    async def upright(self, image: ImageInput, **options: Any) -> UprightResponse:
+        response = await self._http.post("/upright", files=_files(image), params=_params(options))
+        return UprightResponse.model_validate(_check(response).json())
+
+    async def get(self, path: str) -> httpx.Response:
+        return _check(await self._http.get(path))

@@ -1,0 +1,90 @@
+"""360 depth estimation with any ONNX model described by a manifest.
+
+The manifest (``service.manifest``) says the input size and normalisation and what the output
+means; this wrapper turns it into depth along the ray (metres when the model is metric,
+relative otherwise). Another exported panorama depth model (OmniDepth, UniFuse, a
+Depth-Anything-style model) drops in by writing its manifest:
+
+    output.kind: "depth" | "inverse_depth" | "disparity"   (depth = scale * x or scale / x)
+    output.metric: true | false;  output.scale: float (default 1);  output.valid_range: [lo, hi]
+
+Outputs of shape (N, 1, h, w) or (N, h, w) are accepted; h x w need not be the input size.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from service import preprocess, rotation
+from service.manifest import ModelManifest, load_manifest
+from service.sessions import create_session, run_single_output
+from service.upright import DEFAULT_MODELS_DIR
+
+OUTPUT_KINDS = ("depth", "inverse_depth", "disparity")
+
+
+class DepthEstimator:
+    """An ONNX depth model and its manifest."""
+
+    def __init__(self, manifest: ModelManifest, threads: int = 0) -> None:
+        if manifest.task != "depth":
+            raise ValueError(f"{manifest.path}: manifest task is {manifest.task!r}, not 'depth'")
+        kind = manifest.output.get("kind")
+        if kind not in OUTPUT_KINDS:
+            raise ValueError(f"{manifest.path}: output kind {kind!r} is not one of {OUTPUT_KINDS}")
+        self.manifest = manifest
+        self.kind = kind
+        self.scale = float(manifest.output.get("scale", 1.0))
+        low, high = manifest.output.get("valid_range", [0.0, float("inf")])
+        self.valid_range = (float(low), float(high))
+        self.metric = bool(manifest.output.get("metric", False))
+        self.session = create_session(manifest, threads)
+        self.last_inference_ms = 0.0
+
+    @classmethod
+    def from_models_dir(
+        cls, models_dir: str | Path = DEFAULT_MODELS_DIR, name: str = "depth", threads: int = 0
+    ) -> DepthEstimator:
+        return cls(load_manifest(Path(models_dir) / f"{name}.json"), threads)
+
+    @property
+    def input_hw(self) -> tuple[int, int]:
+        return self.manifest.input.height, self.manifest.input.width
+
+    def predict_model_size(self, image: np.ndarray) -> np.ndarray:
+        """Depth at the model's output size (float32, 0 = invalid) for one panorama."""
+        spec = self.manifest.input
+        x = preprocess.resize_for_model(preprocess.to_rgb8(image), self.input_hw)
+        start = time.perf_counter()
+        raw = run_single_output(
+            self.session, self.manifest, preprocess.normalise(x, spec.mean, spec.std)
+        )
+        self.last_inference_ms = (time.perf_counter() - start) * 1000.0
+        raw = np.asarray(raw, np.float32).reshape(raw.shape[-2:])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            depth = raw * self.scale if self.kind == "depth" else self.scale / raw
+        low, high = self.valid_range
+        valid = np.isfinite(depth) & (depth >= low) & (depth <= high) & (depth > 0)
+        return np.where(valid, depth, 0.0).astype(np.float32)
+
+    def predict(self, image: np.ndarray) -> np.ndarray:
+        """Depth (H, W) float32 of a panorama at the panorama's own size, no alignment.
+
+        The model-size prediction is resampled with the rotation core (identity rotation,
+        depth-safe), so longitude wraps at the seam.
+        """
+        small = self.predict_model_size(image)
+        return resample_depth(small, np.eye(3), image.shape[:2])
+
+
+def resample_depth(
+    depth: np.ndarray, rotation_matrix: np.ndarray, out_hw: tuple[int, int]
+) -> np.ndarray:
+    """out(d) = depth(R^T d) at ``out_hw``, depth-safe; the model's 2:1 output is made 2:1 first."""
+    height, width = depth.shape
+    if width != 2 * height:
+        depth = preprocess.resize_for_model(depth, (height, 2 * height))
+    return rotation.rotate_depth(np.ascontiguousarray(depth, np.float32), rotation_matrix, out_hw)

@@ -1,0 +1,48 @@
+"""Depth error metrics of the paper's Table I (Eigen et al.), with median scaling."""
+
+from __future__ import annotations
+
+import numpy as np
+
+METRIC_NAMES = ("abs_rel", "sq_rel", "rms", "rms_log", "delta1", "delta2", "delta3")
+
+
+def image_metrics(
+    pred: np.ndarray, gt: np.ndarray, max_depth: float | None = None, median_scaling: bool = True
+) -> dict[str, float]:
+    """Metrics of one depth map against ground truth (metres; gt 0 = invalid, masked).
+
+    With ``median_scaling`` the prediction is scaled by median(gt) / median(pred) over the
+    valid pixels (paper Eq. 4). ``max_depth`` caps both (and masks gt beyond it).
+    """
+    valid = (gt > 0) & np.isfinite(gt) & (pred > 0) & np.isfinite(pred)
+    if max_depth is not None:
+        valid &= gt <= max_depth
+    if not valid.any():
+        raise ValueError("no valid ground-truth pixels to compare")
+    p = pred[valid].astype(np.float64)
+    g = gt[valid].astype(np.float64)
+    if median_scaling:
+        p *= np.median(g) / np.median(p)
+    if max_depth is not None:
+        p = np.minimum(p, max_depth)
+    ratio = np.maximum(p / g, g / p)
+    return {
+        "abs_rel": float(np.mean(np.abs(p - g) / g)),
+        "sq_rel": float(np.mean((p - g) ** 2 / g)),
+        "rms": float(np.sqrt(np.mean((p - g) ** 2))),
+        "rms_log": float(np.sqrt(np.mean((np.log(p) - np.log(g)) ** 2))),
+        "delta1": float(np.mean(ratio < 1.25)),
+        "delta2": float(np.mean(ratio < 1.25**2)),
+        "delta3": float(np.mean(ratio < 1.25**3)),
+    }
+
+
+def depth_metrics(
+    preds: np.ndarray, gts: np.ndarray, max_depth: float | None = None, median_scaling: bool = True
+) -> dict[str, float]:
+    """Per-image ``image_metrics`` averaged over a batch (N, H, W)."""
+    per_image = [
+        image_metrics(p, g, max_depth, median_scaling) for p, g in zip(preds, gts, strict=True)
+    ]
+    return {name: float(np.mean([m[name] for m in per_image])) for name in METRIC_NAMES}

@@ -1,0 +1,183 @@
+"""``upright360 eval-depth``: the paper's Table I, Fig. 7 and Fig. 9 on our models.
+
+Held-out synthetic RGB-D scenes (seeds from ``--first-seed``, disjoint from training), or
+RGB-D panoramas from ``--data DIR`` (``NAME.png|jpg`` with ``NAME.exr``, depth channel ``Y``),
+are rotated with pitch uniform in [-90, 90] and roll uniform in [-180, 180] degrees, as in the
+paper. Depth is compared after median scaling, invalid pixels masked, capped at ``--max-depth``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from service import imageio, plots, poses, rotation
+from service.depth import DepthEstimator
+from service.depth_metrics import METRIC_NAMES, image_metrics
+from service.pipeline import run_pipeline
+from service.progress import progress
+from service.upright import DEFAULT_MODELS_DIR, UprightEstimator
+
+ROWS = (
+    ("depth model", "rotated", None, None),
+    ("depth model + VectorUp", "rotated", "vectorup", 0.0),
+    ("depth model + AnglesUp", "rotated", "anglesup", 0.0),
+    ("depth model", "original", None, None),
+    ("depth model + VectorUp", "original", "vectorup", 0.0),
+    ("depth model + VectorUp (psi=12)", "original", "vectorup", 12.0),
+    ("depth model + VectorUp (psi=14)", "original", "vectorup", 14.0),
+)
+TILT_BINS = np.arange(0, 181, 15)
+
+
+def rgbd_samples(args: argparse.Namespace) -> Iterator[tuple[str, np.ndarray, np.ndarray]]:
+    """(name, RGB uint8, depth metres) of upright scenes."""
+    if args.data:
+        for exr in sorted(Path(args.data).glob("*.exr")):
+            rgb = next(
+                (p for p in (exr.with_suffix(s) for s in (".png", ".jpg")) if p.exists()), None
+            )
+            if rgb is not None:
+                yield exr.stem, poses.load_rgb_panorama(rgb), imageio.read_depth_exr(exr)
+        return
+    from service.synthetic import generate
+
+    for i in range(args.scenes):
+        scene = generate(args.first_seed + i, height=args.height, kind=args.kind)
+        yield f"synthetic-{args.first_seed + i}", scene.rgb, scene.depth
+
+
+def evaluate(args: argparse.Namespace) -> dict:
+    """Every row of Table I for every sample, plus per-sample tilt/pitch/roll for the figures."""
+    models = Path(args.models)
+    depth = DepthEstimator.from_models_dir(models, "depth", args.threads)
+    upright = {
+        "vectorup": UprightEstimator.from_models_dir(models, "upright", args.threads),
+        "anglesup": UprightEstimator.from_models_dir(models, "upright-angles", args.threads),
+    }
+    rng = np.random.default_rng(args.seed)
+    per_row = {k: [] for k in range(len(ROWS))}
+    angles = []
+    samples = list(rgbd_samples(args)) if args.data else rgbd_samples(args)
+    total = len(samples) if args.data else args.scenes
+    for _, rgb, gt in progress(samples, total=total, label="eval-depth"):
+        pitch, roll = rng.uniform(-90, 90), rng.uniform(-180, 180)
+        v = rotation.pitch_roll_to_vector(pitch, roll)
+        tilt_to_v = rotation.align_rotation(v).T  # I_v(d) = I(Q(v) d)
+        inputs = {
+            "original": (rgb, gt),
+            "rotated": (rotation.rotate(rgb, tilt_to_v), rotation.rotate_depth(gt, tilt_to_v)),
+        }
+        angles.append((rotation.tilt_deg(v), pitch, roll))
+        for k, (_, orientation, model, psi) in enumerate(ROWS):
+            image, truth = inputs[orientation]
+            if model is None:
+                pred = depth.predict(image)
+            else:
+                pred = run_pipeline(image, upright[model], depth, threshold_deg=psi).depth
+            per_row[k].append(image_metrics(pred, truth, args.max_depth))
+    return {"rows": per_row, "angles": np.array(angles)}
+
+
+def table(results: dict) -> list[dict]:
+    """Table I: the mean of each metric per row."""
+    out = []
+    for k, (name, orientation, _, _) in enumerate(ROWS):
+        metrics = results["rows"][k]
+        out.append(
+            {
+                "framework": name,
+                "orientation": orientation,
+                **{m: float(np.mean([x[m] for x in metrics])) for m in METRIC_NAMES},
+            }
+        )
+    return out
+
+
+def format_table(rows: list[dict]) -> str:
+    head = f"{'framework':<34} {'orient.':<9}" + "".join(f"{m:>9}" for m in METRIC_NAMES)
+    lines = [head]
+    for r in rows:
+        lines.append(
+            f"{r['framework']:<34} {r['orientation']:<9}"
+            + "".join(f"{r[m]:>9.4f}" for m in METRIC_NAMES)
+        )
+    return "\n".join(lines)
+
+
+def write_figures(out: Path, results: dict) -> None:
+    """Fig. 7 (Abs Rel against tilt) and Fig. 9 (Abs Rel per pitch/roll cell)."""
+    out.mkdir(parents=True, exist_ok=True)
+    tilt, pitch, roll = results["angles"].T
+    rotated = [k for k, row in enumerate(ROWS) if row[1] == "rotated"]
+    series = {}
+    for k in rotated:
+        abs_rel = np.array([m["abs_rel"] for m in results["rows"][k]])
+        centres, means = [], []
+        for lo, hi in itertools.pairwise(TILT_BINS):
+            inside = (tilt >= lo) & (tilt < hi)
+            if inside.any():
+                centres.append((lo + hi) / 2)
+                means.append(abs_rel[inside].mean())
+        series[ROWS[k][0]] = (np.array(centres), np.array(means))
+    peak = max(float(s[1].max()) for s in series.values())
+    plots.line_chart(
+        out / "depth_vs_tilt.png",
+        series,
+        (0, 180),
+        (0, round(peak * 1.2 + 0.05, 1)),
+        "tilt (deg)",
+        "Abs Rel",
+        "Depth error against tilt (paper Fig. 7)",
+    )
+    from service.eval_upright import PITCH_EDGES, ROLL_EDGES, cell_medians
+
+    grids = {
+        ROWS[k][0]: cell_medians(
+            np.array([m["abs_rel"] for m in results["rows"][k]]), np.stack([pitch, roll], 1)
+        )
+        for k in rotated
+    }
+    plots.heatmap(
+        out / "depth_pitch_roll.png",
+        grids,
+        PITCH_EDGES,
+        ROLL_EDGES,
+        "pitch -90 (top) .. 90",
+        "roll",
+        "Median Abs Rel per pitch/roll cell (Fig. 9)",
+        vmax=0.5,
+    )
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register ``eval-depth`` on the CLI."""
+    p = sub.add_parser("eval-depth", help="the paper's Table I on held-out RGB-D panoramas")
+    p.add_argument(
+        "--data", default=None, help="folder of NAME.png + NAME.exr (default: synthetic)"
+    )
+    p.add_argument("--scenes", type=int, default=200, help="synthetic scenes when no --data")
+    p.add_argument("--first-seed", type=int, default=4_000_000)
+    p.add_argument("--height", type=int, default=512)
+    p.add_argument("--kind", choices=["indoor", "outdoor", "mixed"], default="indoor")
+    p.add_argument("--max-depth", type=float, default=20.0)
+    p.add_argument("--models", default=str(DEFAULT_MODELS_DIR))
+    p.add_argument("--threads", type=int, default=0)
+    p.add_argument("--seed", type=int, default=7)
+    p.add_argument("--out", default="eval-depth")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    results = evaluate(args)
+    rows = table(results)
+    print(format_table(rows))
+    write_figures(Path(args.out), results)
+    (Path(args.out) / "depth_table.json").write_text(json.dumps(rows, indent=2))
+    print(f"figures and JSON in {args.out}")
+    return 0

@@ -1,0 +1,88 @@
+"""The rotation-aware depth pipeline (paper Eq. 2): D = R^-1(f_d(R(I, f_u(I))), f_u(I)).
+
+decode -> upright estimate (or the caller's vector) -> align -> depth -> de-rotate.
+With the hybrid rule, nothing is rotated when the tilt is below ``threshold_deg`` (psi).
+The input is rotated at its own resolution; the depth comes back at the input's resolution,
+de-rotated with the core's depth-safe resampling in a single resampling step.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from service import rotation
+from service.depth import DepthEstimator, resample_depth
+from service.upright import UprightEstimate, UprightEstimator
+
+
+@dataclass
+class PipelineResult:
+    """Everything the pipeline computed.
+
+    ``vector``: up vector of the input (unit); ``applied``: whether the image was rotated;
+    ``aligned_image``: the gravity-aligned input (the input itself when not applied);
+    ``aligned_depth``: depth of the aligned image (metres, input size); ``depth``: depth
+    aligned with the input (de-rotated), or the aligned depth when ``derotate`` is off.
+    """
+
+    vector: np.ndarray
+    tilt_deg: float
+    applied: bool
+    derotated: bool
+    estimate: UprightEstimate | None
+    aligned_image: np.ndarray
+    aligned_depth: np.ndarray
+    depth: np.ndarray
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+def run_pipeline(
+    image: np.ndarray,
+    upright_model: UprightEstimator | None,
+    depth_model: DepthEstimator,
+    threshold_deg: float = 14.0,
+    derotate: bool = True,
+    upright: np.ndarray | None = None,
+    augment: bool = True,
+) -> PipelineResult:
+    """Run the pipeline on an H x 2H panorama; ``upright`` (a caller's vector) skips f_u."""
+    timings: dict[str, float] = {}
+    estimate = None
+    if upright is None:
+        if upright_model is None:
+            raise ValueError("an upright model or a caller's upright vector is needed")
+        estimate = upright_model.estimate(image, augment=augment)
+        v = estimate.vector
+        timings["upright"] = estimate.inference_ms
+    else:
+        v = rotation.as_unit_vector(upright)
+    tilt = rotation.tilt_deg(v)
+    applied = tilt >= threshold_deg
+    q = rotation.align_rotation(v) if applied else np.eye(3)
+
+    start = time.perf_counter()
+    aligned = rotation.rotate(image, q) if applied else image
+    timings["align"] = (time.perf_counter() - start) * 1000.0
+    small = depth_model.predict_model_size(aligned)
+    timings["depth"] = depth_model.last_inference_ms
+
+    start = time.perf_counter()
+    hw = image.shape[:2]
+    aligned_depth = resample_depth(small, np.eye(3), hw)
+    # D(d) = D_aligned(Q d) = rotate(D_aligned, Q^T): one depth-safe resampling from model size
+    depth = resample_depth(small, q.T, hw) if applied and derotate else aligned_depth
+    timings["derotate"] = (time.perf_counter() - start) * 1000.0
+    return PipelineResult(
+        vector=v,
+        tilt_deg=tilt,
+        applied=applied,
+        derotated=applied and derotate,
+        estimate=estimate,
+        aligned_image=aligned,
+        aligned_depth=aligned_depth,
+        depth=depth,
+        timings_ms=timings,
+    )

@@ -1,0 +1,73 @@
+"""Pydantic schemas of the HTTP API (vectors: unit, CONVENTIONS.md frame; angles: degrees)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, Field
+
+ModelChoice = Literal["vectorup", "anglesup"]
+ImageFormat = Literal["jpeg", "png"]
+
+
+class ErrorDetail(BaseModel):
+    code: str = Field(description="stable machine-readable code, e.g. 'not_equirectangular'")
+    message: str = Field(description="what went wrong, for people")
+
+
+class ErrorResponse(BaseModel):
+    error: ErrorDetail
+
+
+class InputInfo(BaseModel):
+    """The upload as received, and anything the service changed about it."""
+
+    width: int
+    height: int
+    format: str = Field(description="jpeg, png, webp or tiff")
+    notes: list[str] = Field(description="changes made to the input, e.g. 'alpha channel dropped'")
+
+
+class UprightResponse(BaseModel):
+    """The estimated upright vector of a panorama."""
+
+    upright: list[float] = Field(description="unit vector [x, y, z] pointing to the world's up")
+    tilt_deg: float = Field(description="angle between upright and +z")
+    pitch_deg: float
+    roll_deg: float
+    rotation: list[list[float]] = Field(description="Q(v), 3x3: aligned(d) = input(Q^T d)")
+    confidence: float | None = Field(
+        description="0..1 from the spread of the augmented views; null without augmentation "
+        "or when the caller gave the vector"
+    )
+    spread_deg: float | None = Field(description="median angle of the views to the estimate")
+    flipped_suspect: bool = Field(description="some views point down instead of up")
+    model: str = Field(description="vectorup, anglesup, or caller (the vector was given)")
+    input: InputInfo
+    timings_ms: dict[str, float]
+
+
+class HealthResponse(BaseModel):
+    status: str
+
+
+class EncodedImage(BaseModel):
+    """A binary result inside JSON."""
+
+    media_type: str = Field(description="image/jpeg, image/png or image/x-exr")
+    width: int
+    height: int
+    data: str = Field(description="base64 of the encoded file")
+
+
+class PipelineResponse(UprightResponse):
+    """The rotation-aware depth pipeline's answer (paper Eq. 2)."""
+
+    applied: bool = Field(description="whether the image was rotated (tilt >= threshold_deg)")
+    derotated: bool = Field(description="whether the depth was rotated back onto the input")
+    threshold_deg: float
+    aligned_image: EncodedImage
+    depth: EncodedImage = Field(
+        description="float32 EXR, channel Y, metres along the ray, input size; aligned with the "
+        "input when derotated, with aligned_image otherwise"
+    )

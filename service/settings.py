@@ -1,0 +1,32 @@
+"""The service's settings, read once from the environment (prefix ``UPRIGHT360_``).
+
+Nothing else in the project reads environment variables.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from service.upright import DEFAULT_MODELS_DIR
+
+
+class Settings(BaseSettings):
+    """Model paths, input limits, and the inference pool."""
+
+    model_config = SettingsConfigDict(env_prefix="UPRIGHT360_", protected_namespaces=())
+
+    models_dir: Path = Field(DEFAULT_MODELS_DIR, description="folder of ONNX models + manifests")
+    upright_model: str = Field("upright", description="VectorUp manifest name in models_dir")
+    angles_model: str = Field("upright-angles", description="AnglesUp manifest name")
+    depth_model: str = Field("depth", description="depth manifest name in models_dir")
+    max_upload_bytes: int = Field(50_000_000, description="larger uploads get 413")
+    max_width: int = Field(12000, description="wider images get 413 (read from the header)")
+    max_height: int = Field(6000, description="taller images get 413 (read from the header)")
+    ort_threads: int = Field(0, description="ONNX Runtime intra-op threads (0: all cores)")
+    inference_workers: int = Field(2, description="requests computed at the same time")
+    max_queue: int = Field(8, description="requests waiting beyond the workers before 503")
+    retry_after_s: int = Field(2, description="Retry-After of a 503 when the queue is full")
+    default_threshold_deg: float = Field(14.0, description="psi: no rotation below this tilt")

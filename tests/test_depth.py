@@ -1,0 +1,154 @@
+"""The manifest-driven depth wrapper and the rotation-aware pipeline, on real ONNX graphs."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import onnx
+import pytest
+from onnx import TensorProto, helper
+
+from service import rotation as rc
+from service.depth import DepthEstimator
+from service.depth_metrics import image_metrics
+from service.manifest import load_manifest
+from service.pipeline import run_pipeline
+
+
+def tiny_inverse_depth_model(folder: Path, kind: str, scale: float, hw=(32, 64)) -> Path:
+    """An ONNX graph of another input size whose output is 0.25 + 0.1 * mean over channels
+    of the normalised input, shaped (N, h, w) (no channel axis), with its manifest."""
+    image = helper.make_tensor_value_info("pixels", TensorProto.FLOAT, ["N", 3, *hw])
+    out = helper.make_tensor_value_info("inv", TensorProto.FLOAT, ["N", *hw])
+    nodes = [
+        helper.make_node("ReduceMean", ["pixels", "axes"], ["m"], keepdims=0),
+        helper.make_node("Mul", ["m", "k"], ["mk"]),
+        helper.make_node("Add", ["mk", "b"], ["inv"]),
+    ]
+    inits = [
+        helper.make_tensor("axes", TensorProto.INT64, [1], [1]),
+        helper.make_tensor("k", TensorProto.FLOAT, [], [0.1]),
+        helper.make_tensor("b", TensorProto.FLOAT, [], [0.25]),
+    ]
+    graph = helper.make_graph(nodes, "tiny", [image], [out], inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)])
+    onnx.checker.check_model(model)
+    path = folder / f"tiny-{kind}.onnx"
+    onnx.save(model, path)
+    manifest = {
+        "name": f"tiny-{kind}",
+        "task": "depth",
+        "file": path.name,
+        "input": {
+            "name": "pixels",
+            "height": hw[0],
+            "width": hw[1],
+            "layout": "NCHW",
+            "mean": [0.5, 0.5, 0.5],
+            "std": [0.5, 0.5, 0.5],
+        },
+        "output": {
+            "name": "inv",
+            "kind": kind,
+            "metric": False,
+            "scale": scale,
+            "valid_range": [0.01, 100.0],
+        },
+    }
+    (folder / f"tiny-{kind}.json").write_text(json.dumps(manifest))
+    return folder / f"tiny-{kind}.json"
+
+
+@pytest.mark.parametrize("kind, scale", [("inverse_depth", 1.0), ("disparity", 2.0)])
+def test_dropped_in_model_is_read_through_its_manifest(tmp_path, kind, scale):
+    estimator = DepthEstimator(load_manifest(tiny_inverse_depth_model(tmp_path, kind, scale)))
+    black = np.zeros((128, 256, 3), np.uint8)  # normalised to -1: inv = 0.15
+    depth = estimator.predict(black)
+    assert depth.shape == (128, 256) and depth.dtype == np.float32
+    np.testing.assert_allclose(depth, scale / 0.15, rtol=1e-5)
+    white = np.full((128, 256), 65535, np.uint16)  # grey 16-bit, normalised to 1: inv = 0.35
+    np.testing.assert_allclose(estimator.predict(white), scale / 0.35, rtol=1e-5)
+
+
+def test_wrong_manifests_are_refused(tmp_path):
+    path = tiny_inverse_depth_model(tmp_path, "inverse_depth", 1.0)
+    data = json.loads(path.read_text())
+    data["output"]["kind"] = "normals"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="output kind"):
+        DepthEstimator(load_manifest(path))
+    data["task"] = "upright"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="task"):
+        DepthEstimator(load_manifest(path))
+    with pytest.raises(ValueError, match="not found"):
+        load_manifest(tmp_path / "missing.json")
+
+
+class OracleDepth:
+    """A depth 'model' that knows the scene: for the pipeline's plumbing, not for accuracy.
+
+    It returns the exact depth of whatever aligned view it is given (the scene's depth,
+    rotated by the rotation the pipeline applied), at a model size of 128 x 256.
+    """
+
+    def __init__(self, depth_upright: np.ndarray) -> None:
+        self.depth_upright = depth_upright
+        self.view_rotation = np.eye(3)
+        self.last_inference_ms = 0.0
+
+    def predict_model_size(self, image: np.ndarray) -> np.ndarray:
+        return rc.rotate_depth(self.depth_upright, self.view_rotation, (128, 256))
+
+
+def step_scene(height: int = 256) -> np.ndarray:
+    """Background 6 m, a near box-like patch 2 m: one sharp depth step."""
+    d = rc.equirect_directions(height, 2 * height)
+    depth = np.full(d.shape[:2], 6.0, np.float32)
+    depth[(np.abs(d[..., 1]) < 0.3) & (d[..., 0] > 0.6) & (np.abs(d[..., 2]) < 0.4)] = 2.0
+    return depth
+
+
+def test_pipeline_derotated_depth_has_no_value_between_the_two_sides():
+    depth_up = step_scene()
+    v = rc.pitch_roll_to_vector(35.0, -50.0)
+    tilted_depth = rc.rotate_depth(depth_up, rc.align_rotation(v).T)
+    image = np.zeros((*depth_up.shape, 3), np.uint8)
+    oracle = OracleDepth(depth_up)  # the aligned view of the tilted scene is the upright one
+    result = run_pipeline(image, None, oracle, threshold_deg=14, upright=v)
+    assert result.applied and result.derotated
+    values = result.depth[result.depth > 0]
+    between = (values > 2.0 + 1e-4) & (values < 6.0 - 1e-4)
+    assert not between.any()
+    # and it lands where the tilted scene's step is: most pixels agree exactly
+    assert np.mean(np.isclose(result.depth, tilted_depth)) > 0.97
+
+
+def test_pipeline_threshold_and_keep_aligned_options():
+    depth_up = step_scene(128)
+    image = np.zeros((128, 256, 3), np.uint8)
+    oracle = OracleDepth(depth_up)
+    small_tilt = rc.pitch_roll_to_vector(5.0, 3.0)
+    result = run_pipeline(image, None, oracle, threshold_deg=14, upright=small_tilt)
+    assert not result.applied and result.aligned_image is image
+    np.testing.assert_allclose(result.tilt_deg, rc.tilt_deg(small_tilt))
+    big = rc.pitch_roll_to_vector(40.0, 0.0)
+    kept = run_pipeline(image, None, oracle, threshold_deg=14, upright=big, derotate=False)
+    assert kept.applied and not kept.derotated
+    np.testing.assert_array_equal(kept.depth, kept.aligned_depth)
+    with pytest.raises(ValueError, match="upright"):
+        run_pipeline(image, None, oracle)
+
+
+def test_metrics_by_hand():
+    gt = np.array([[1.0, 2.0, 4.0, 0.0]], np.float32)
+    pred = np.array([[2.0, 4.0, 8.0, 5.0]], np.float32)  # exactly 2x: median scaling fixes it
+    m = image_metrics(pred, gt)
+    assert m["abs_rel"] == pytest.approx(0.0, abs=1e-12) and m["delta1"] == 1.0
+    m = image_metrics(pred, gt, median_scaling=False)
+    assert m["abs_rel"] == pytest.approx(1.0)
+    assert m["rms_log"] == pytest.approx(math.log(2.0))
+    assert m["delta3"] == 0.0

@@ -1,0 +1,189 @@
+"""Integration tests: a real uvicorn server with the shipped models, called through the client."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import struct
+import zlib
+
+import httpx
+import numpy as np
+import pytest
+
+from service import imageio
+from service import rotation as rc
+from service.client import ApiClientError, UprightClient
+from service.synthetic import generate
+from tests.conftest import MODELS, running_server
+
+
+@pytest.fixture(scope="module")
+def client(server_url):
+    with UprightClient(server_url) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def room() -> np.ndarray:
+    return generate(7, height=512, kind="indoor").rgb
+
+
+def tilted_jpeg(room: np.ndarray, v: np.ndarray) -> bytes:
+    return imageio.encode_image(rc.rotate(room, rc.align_rotation(v).T), ".jpg")
+
+
+def png_header_only(width: int, height: int) -> bytes:
+    """A PNG signature and IHDR claiming a size, with no pixel data."""
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    chunk = b"IHDR" + ihdr
+    return (
+        b"\x89PNG\r\n\x1a\n" + struct.pack(">I", 13) + chunk + struct.pack(">I", zlib.crc32(chunk))
+    )
+
+
+@pytest.mark.parametrize("pitch_roll", [(0.0, 0.0), (30.0, -20.0), (-45.0, 120.0)])
+def test_upright_recovers_a_known_tilt(client, room, pitch_roll):
+    v = rc.pitch_roll_to_vector(*pitch_roll)
+    result = client.upright(tilted_jpeg(room, v))
+    assert rc.angular_error_deg(np.array(result.upright), v) < 10
+    assert np.linalg.norm(result.upright) == pytest.approx(1.0, abs=1e-6)
+    q = np.array(result.rotation)
+    np.testing.assert_allclose(q @ np.array(result.upright), [0, 0, 1], atol=1e-6)
+    assert result.tilt_deg == pytest.approx(rc.tilt_deg(result.upright), abs=1e-6)
+    assert result.model == "vectorup" and result.input.format == "jpeg"
+    assert (result.input.width, result.input.height) == (1024, 512)
+
+
+def test_aligned_image_output(client, room):
+    v = rc.pitch_roll_to_vector(25.0, 10.0)
+    png = client.aligned_image(tilted_jpeg(room, v), image_format="png")
+    aligned = imageio.decode_image(png)
+    assert aligned.shape == (512, 1024, 3)
+    # the aligned image is close to the upright original, far closer than the tilted input
+    tilted = imageio.decode_image(tilted_jpeg(room, v))
+    err_aligned = np.abs(aligned.astype(float) - room).mean()
+    assert err_aligned < 0.6 * np.abs(tilted.astype(float) - room).mean()
+
+
+def test_anglesup_and_no_augmentation(client, room):
+    result = client.upright(tilted_jpeg(room, rc.UP), model="anglesup", augment=False)
+    assert result.model == "anglesup" and result.confidence is None
+
+
+@pytest.mark.parametrize(
+    "encode",
+    [
+        lambda img: imageio.encode_image(img, ".png"),
+        lambda img: imageio.encode_image(img, ".webp"),
+        lambda img: imageio.encode_image(img, ".tif"),
+        lambda img: imageio.encode_image((img.astype(np.uint16) * 257), ".png"),
+        lambda img: imageio.encode_image(img.mean(axis=2).astype(np.uint8), ".png"),
+    ],
+    ids=["png", "webp", "tiff", "png16", "grey"],
+)
+def test_formats_and_bit_depths_accepted(client, room, encode):
+    small = room[::2, ::2].copy()
+    result = client.upright(encode(small))
+    assert result.input.width == 512 and result.input.notes == []
+
+
+def test_alpha_dropped_and_one_pixel_slack_are_reported(client, room):
+    rgba = np.dstack([room[::4, ::4], np.full(room[::4, ::4].shape[:2], 200, np.uint8)])
+    result = client.upright(imageio.encode_image(rgba, ".png"))
+    assert "alpha channel dropped" in result.input.notes
+    off_by_one = np.ascontiguousarray(room[:, :-1])  # 1023 x 512
+    result = client.upright(imageio.encode_image(off_by_one, ".png"))
+    assert result.input.width == 1023
+    assert any("resized from 1023x512" in note for note in result.input.notes)
+
+
+@pytest.mark.parametrize(
+    "payload, status, code",
+    [
+        (b"definitely not an image", 415, "unsupported_format"),
+        (b"", 422, "empty_upload"),
+        (png_header_only(20000, 10000), 413, "image_too_large"),
+        (png_header_only(1024, 512), 422, "corrupt_image"),
+        (b"\xff\xd8\xff\xe0\x00\x10JFIF\x00", 422, "corrupt_image"),
+    ],
+    ids=["garbage", "empty", "huge-header", "no-pixels", "truncated-jpeg"],
+)
+def test_bad_inputs_get_clear_errors(client, payload, status, code):
+    with pytest.raises(ApiClientError) as info:
+        client.upright(payload)
+    assert (info.value.status, info.value.code) == (status, code)
+    assert info.value.message
+
+
+def test_not_equirectangular_and_oversized_upload(client, room):
+    with pytest.raises(ApiClientError) as info:
+        client.upright(imageio.encode_image(room[:, :700], ".png"))
+    assert (info.value.status, info.value.code) == (422, "not_equirectangular")
+    noise = np.random.default_rng(0).integers(0, 256, (1500, 3000, 3), dtype=np.uint8)
+    with pytest.raises(ApiClientError) as info:  # ~13 MB PNG over the 8 MB test limit
+        client.upright(imageio.encode_image(noise, ".png"))
+    assert (info.value.status, info.value.code) == (413, "upload_too_large")
+
+
+def test_invalid_options_and_missing_field(client, server_url, room):
+    with pytest.raises(ApiClientError) as info:
+        client.upright(tilted_jpeg(room, rc.UP), model="densenet")
+    assert info.value.status == 422 and info.value.code == "invalid_request"
+    response = httpx.post(f"{server_url}/upright", data={"nothing": "here"})
+    assert response.status_code == 422 and response.json()["error"]["code"] == "invalid_request"
+
+
+def test_server_survives_and_reports(client, room):
+    """After every bad input above the same server still answers, and counts what it did."""
+    assert client.get("/healthz").json() == {"status": "ok"}
+    assert client.get("/readyz").json() == {"status": "ready"}
+    assert client.upright(tilted_jpeg(room, rc.UP)).tilt_deg < 10
+    metrics = client.get("/metrics").text
+    assert 'upright360_requests_total{path="/upright",status="200"}' in metrics
+    assert 'upright360_inference_seconds_count{model="vectorup"}' in metrics
+    models = client.get("/models").json()
+    assert models["vectorup"]["input"]["width"] == 442
+    assert models["vectorup"]["output"]["kind"] == "unit_vector"
+    assert models["anglesup"]["output"]["kind"] == "polar_azimuth_deg"
+
+
+@pytest.mark.slow
+def test_full_queue_answers_503_with_retry_after(room):
+    body = tilted_jpeg(room, rc.UP)
+    env = {"UPRIGHT360_INFERENCE_WORKERS": "1", "UPRIGHT360_MAX_QUEUE": "0"}
+    with running_server(env) as url:
+
+        async def burst() -> list[httpx.Response]:
+            async with httpx.AsyncClient(base_url=url, timeout=60) as http:
+                calls = [http.post("/upright", files={"image": ("a.jpg", body)}) for _ in range(6)]
+                return await asyncio.gather(*calls)
+
+        responses = asyncio.run(burst())
+        busy = [r for r in responses if r.status_code == 503]
+        assert busy and any(r.status_code == 200 for r in responses)
+        assert all(r.headers["Retry-After"] == "2" for r in busy)
+        assert busy[0].json()["error"]["code"] == "busy"
+        with UprightClient(url) as c:
+            assert c.upright(body).tilt_deg < 10  # still serving afterwards
+
+
+def test_missing_model_stops_startup_naming_the_file(tmp_path):
+    with (
+        pytest.raises(RuntimeError) as info,
+        running_server({"UPRIGHT360_MODELS_DIR": str(tmp_path)}, timeout_s=30),
+    ):
+        pass
+    assert "upright.json" in str(info.value)
+    corrupt = tmp_path / "corrupt"
+    corrupt.mkdir()
+    for name in ("upright", "upright-angles"):
+        manifest = json.loads((MODELS / f"{name}.json").read_text())
+        (corrupt / f"{name}.json").write_text(json.dumps(manifest))
+        (corrupt / manifest["file"]).write_bytes(b"not an onnx graph")
+    with (
+        pytest.raises(RuntimeError) as info,
+        running_server({"UPRIGHT360_MODELS_DIR": str(corrupt)}, timeout_s=30),
+    ):
+        pass
+    assert "upright.onnx" in str(info.value)
