@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from service import eval_depth, eval_upright, imageio, rotation
+from service import batch, eval_depth, eval_upright, imageio, rotation
 
 Command = Callable[[argparse.Namespace], int]
 
@@ -107,6 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     _add_serve(sub)
     _add_rotate(sub)
+    batch.add_parsers(sub)
     eval_upright.add_parser(sub)
     eval_depth.add_parser(sub)
     _add_training(sub)

@@ -14,7 +14,7 @@ from typing import Any
 
 import httpx
 
-from service.schemas import UprightResponse
+from service.schemas import PipelineResponse, UprightResponse
 
 ImageInput = str | Path | bytes
 
@@ -77,6 +77,20 @@ class UprightClient:
         params = _params({**options, "output": "image", "image_format": image_format})
         return _check(self._http.post("/upright", files=_files(image), params=params)).content
 
+    def depth(self, image: ImageInput, depth_format: str = "exr") -> bytes:
+        """POST /depth: the encoded depth of the image as given (EXR by default)."""
+        params = {"format": depth_format}
+        return _check(self._http.post("/depth", files=_files(image), params=params)).content
+
+    def pipeline(self, image: ImageInput, **options: Any) -> PipelineResponse:
+        """POST /pipeline (JSON). Options: threshold_deg, derotate, image_format, upright
+        (a vector as "x,y,z" or a sequence), model, augment."""
+        upright = options.get("upright")
+        if upright is not None and not isinstance(upright, str):
+            options["upright"] = ",".join(str(float(x)) for x in upright)
+        response = self._http.post("/pipeline", files=_files(image), params=_params(options))
+        return PipelineResponse.model_validate(_check(response).json())
+
     def get(self, path: str) -> httpx.Response:
         """GET a plain endpoint (/healthz, /readyz, /metrics, /models), checked."""
         return _check(self._http.get(path))
@@ -97,6 +111,10 @@ class AsyncUprightClient:
     async def upright(self, image: ImageInput, **options: Any) -> UprightResponse:
         response = await self._http.post("/upright", files=_files(image), params=_params(options))
         return UprightResponse.model_validate(_check(response).json())
+
+    async def pipeline(self, image: ImageInput, **options: Any) -> PipelineResponse:
+        response = await self._http.post("/pipeline", files=_files(image), params=_params(options))
+        return PipelineResponse.model_validate(_check(response).json())
 
     async def get(self, path: str) -> httpx.Response:
         return _check(await self._http.get(path))

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import asyncio
+import base64
+import io
 import json
 import struct
 import zlib
@@ -187,3 +189,69 @@ def test_missing_model_stops_startup_naming_the_file(tmp_path):
     ):
         pass
     assert "upright.onnx" in str(info.value)
+
+
+def test_pipeline_json_depth_is_a_decodable_exr_of_the_input_size(client, room):
+    v = rc.pitch_roll_to_vector(35.0, 20.0)
+    result = client.pipeline(tilted_jpeg(room, v), image_format="png")
+    assert result.applied and result.derotated and result.threshold_deg == 14.0
+    depth = imageio.decode_depth_exr(base64.b64decode(result.depth.data))
+    assert depth.shape == (512, 1024) and depth.dtype == np.float32
+    assert (result.depth.width, result.depth.height) == (1024, 512)
+    assert np.isfinite(depth).all() and (depth > 0).mean() > 0.95
+    aligned = imageio.decode_image(base64.b64decode(result.aligned_image.data))
+    assert aligned.shape == (512, 1024, 3) and result.aligned_image.media_type == "image/png"
+    assert set(result.timings_ms) >= {"decode", "upright", "align", "depth", "derotate"}
+
+
+def test_pipeline_with_a_callers_vector_and_kept_alignment(client, room):
+    v = rc.pitch_roll_to_vector(40.0, 0.0)
+    result = client.pipeline(tilted_jpeg(room, v), upright=v, derotate=False)
+    assert result.model == "caller" and result.confidence is None
+    np.testing.assert_allclose(result.upright, v, atol=1e-9)
+    assert result.applied and not result.derotated
+    upright_small = client.pipeline(tilted_jpeg(room, rc.UP), upright=[0.05, 0.0, 1.0])
+    assert not upright_small.applied  # 2.9 degrees < psi = 14
+    with pytest.raises(ApiClientError) as info:
+        client.pipeline(tilted_jpeg(room, v), upright="1,2")
+    assert (info.value.status, info.value.code) == (422, "invalid_upright")
+
+
+def test_pipeline_multipart_answer(server_url, room):
+    body = tilted_jpeg(room, rc.pitch_roll_to_vector(30.0, 30.0))
+    response = httpx.post(
+        f"{server_url}/pipeline",
+        params={"output": "multipart"},
+        files={"image": ("a.jpg", body)},
+        timeout=60,
+    )
+    assert response.status_code == 200
+    boundary = response.headers["content-type"].split("boundary=")[1]
+    parts = [
+        p for p in response.content.split(b"--" + boundary.encode()) if p not in (b"", b"--\r\n")
+    ]
+    assert len(parts) == 3
+    heads = [p.split(b"\r\n\r\n", 1) for p in parts]
+    assert [h[0].strip() for h in heads] == [
+        b"Content-Type: application/json",
+        b"Content-Type: image/jpeg",
+        b"Content-Type: image/x-exr",
+    ]
+    meta = json.loads(heads[0][1].rstrip(b"\r\n"))
+    assert meta["depth"]["data"] == "" and meta["applied"]
+    depth = imageio.decode_depth_exr(heads[2][1][:-2])
+    assert depth.shape == (512, 1024)
+
+
+@pytest.mark.parametrize(
+    "fmt, decode",
+    [
+        ("exr", imageio.decode_depth_exr),
+        ("png16", imageio.decode_depth_png16),
+        ("npy", lambda data: np.load(io.BytesIO(data))),
+    ],
+)
+def test_depth_endpoint_formats(client, room, fmt, decode):
+    depth = decode(client.depth(imageio.encode_image(room, ".jpg"), depth_format=fmt))
+    assert depth.shape == (512, 1024) and depth.dtype == np.float32
+    assert (depth > 0).mean() > 0.95

@@ -1,0 +1,106 @@
+"""Service latency, throughput and memory, against a real ``upright360 serve`` on loopback.
+
+- /upright on a 2048x1024 JPEG: p50 / p90 latency with one client (TTA on, the default);
+- /pipeline on a 2048x1024 JPEG: p50 with one client; throughput with 1 and 4 clients;
+- memory: 16 concurrent 8192x4096 JPEG uploads to /upright; peak RSS of the server (VmHWM).
+
+    python bench/bench_service.py [--requests 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import statistics
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+from service import imageio, rotation
+from service.localserver import ROOT, running_server
+from service.synthetic import generate
+
+
+def panorama_jpeg(height: int, seed: int = 3) -> bytes:
+    """A tilted synthetic room as JPEG (rendered at 1024x512 and resized for big sizes)."""
+    from service.preprocess import resize_for_model
+
+    room = generate(seed, height=min(height, 512), kind="indoor").rgb
+    tilted = rotation.rotate(room, rotation.align_rotation(rotation.pitch_roll_to_vector(20, 30)).T)
+    return imageio.encode_image(resize_for_model(tilted, (height, 2 * height)), ".jpg", 90)
+
+
+def peak_rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    raise RuntimeError("no VmHWM")
+
+
+def latencies(url: str, path: str, body: bytes, count: int) -> list[float]:
+    out = []
+    with httpx.Client(base_url=url, timeout=120) as http:
+        http.post(path, files={"image": ("p.jpg", body)}).raise_for_status()  # warm-up
+        for _ in range(count):
+            start = time.perf_counter()
+            http.post(path, files={"image": ("p.jpg", body)}).raise_for_status()
+            out.append((time.perf_counter() - start) * 1000)
+    return out
+
+
+async def throughput(url: str, path: str, body: bytes, clients: int, per_client: int) -> float:
+    """Requests per second with ``clients`` concurrent clients, each sending in a loop."""
+
+    async def one(http: httpx.AsyncClient) -> None:
+        for _ in range(per_client):
+            (await http.post(path, files={"image": ("p.jpg", body)})).raise_for_status()
+
+    async with httpx.AsyncClient(base_url=url, timeout=300) as http:
+        start = time.perf_counter()
+        await asyncio.gather(*[one(http) for _ in range(clients)])
+        return clients * per_client / (time.perf_counter() - start)
+
+
+async def burst(url: str, body: bytes, count: int) -> list[int]:
+    async with httpx.AsyncClient(base_url=url, timeout=600) as http:
+        calls = [http.post("/upright", files={"image": ("big.jpg", body)}) for _ in range(count)]
+        return [r.status_code for r in await asyncio.gather(*calls)]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--requests", type=int, default=20)
+    args = parser.parse_args()
+    body = panorama_jpeg(1024)
+    env = {"UPRIGHT360_MODELS_DIR": str(ROOT / "models")}
+    with running_server(env) as (url, pid):
+        up = latencies(url, "/upright", body, args.requests)
+        pipe = latencies(url, "/pipeline", body, args.requests)
+        print(
+            f"/upright 2048x1024 JPEG, 1 client:  p50 {statistics.median(up):7.1f} ms  "
+            f"p90 {np.percentile(up, 90):7.1f} ms"
+        )
+        print(
+            f"/pipeline 2048x1024 JPEG, 1 client: p50 {statistics.median(pipe):7.1f} ms  "
+            f"p90 {np.percentile(pipe, 90):7.1f} ms"
+        )
+        one = asyncio.run(throughput(url, "/pipeline", body, 1, 8))
+        four = asyncio.run(throughput(url, "/pipeline", body, 4, 4))
+        print(
+            f"/pipeline throughput: 1 client {one:.2f} req/s, 4 clients {four:.2f} req/s "
+            f"({four / one:.2f}x)"
+        )
+    with running_server(env) as (url, pid):
+        big = panorama_jpeg(4096)
+        statuses = asyncio.run(burst(url, big, 16))
+        counts = {s: statuses.count(s) for s in sorted(set(statuses))}
+        print(
+            f"16 concurrent 8192x4096 JPEG uploads ({len(big) / 1e6:.1f} MB each): "
+            f"statuses {counts}, server peak RSS {peak_rss_mb(pid):.0f} MB"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,48 @@
+"""What can be checked of the containers without a Docker engine, and the OpenAPI contract."""
+
+from __future__ import annotations
+
+import json
+
+import yaml
+
+from service.openapi import schema
+from tests.conftest import ROOT
+from tests.test_readme import readme_commands
+
+
+def test_committed_openapi_matches_the_app():
+    committed = json.loads((ROOT / "openapi" / "openapi.json").read_text())
+    assert committed == schema(), "regenerate: python -m service.openapi > openapi/openapi.json"
+    paths = set(committed["paths"])
+    assert {
+        "/upright",
+        "/depth",
+        "/pipeline",
+        "/healthz",
+        "/readyz",
+        "/metrics",
+        "/models",
+    } <= paths
+
+
+def test_compose_file_names_image_port_healthcheck_and_limits():
+    compose = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
+    service = compose["services"]["upright360"]
+    assert service["image"].startswith("upright360:")
+    assert service["build"] == "."
+    assert any(str(p).endswith(":8000") for p in service["ports"])
+    assert "/readyz" in " ".join(service["healthcheck"]["test"])
+    assert service["deploy"]["resources"]["limits"]["memory"]
+    assert all(k.startswith("UPRIGHT360_") for k in service["environment"])
+
+
+def test_dockerfile_runs_the_readme_commands_as_non_root():
+    lines = (ROOT / "Dockerfile").read_text().splitlines()
+    text = "\n".join(lines)
+    install, _ = readme_commands()
+    assert "pip install --no-cache-dir -e ." in text and "pip install -e ." in install
+    assert '"upright360", "serve"' in text and "upright360 serve" in install
+    assert any(line.startswith("USER ") and "root" not in line for line in lines)
+    assert "HEALTHCHECK" in text and "/readyz" in text
+    assert "COPY models ./models" in text
