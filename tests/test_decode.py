@@ -1,0 +1,72 @@
+"""Upload checks before decoding: header sizes of every format, limits, notes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from service import imageio
+from service.decode import decode_upload
+from service.errors import ApiError
+from service.image_header import CorruptHeaderError, UnsupportedFormatError, read_header
+from service.settings import Settings
+
+SETTINGS = Settings(max_upload_bytes=2_000_000, max_width=400, max_height=200)
+
+
+@pytest.mark.parametrize(
+    "ext, channels",
+    [
+        (e, c)
+        for e in (".jpg", ".png", ".webp", ".tif")
+        for c in (None, 3, 4)
+        if (e, c) != (".jpg", 4)
+    ],
+)
+def test_header_size_matches_the_encoded_image(ext, channels):
+    shape = (37, 74) if channels is None else (37, 74, channels)
+    image = np.random.default_rng(0).integers(0, 255, shape).astype(np.uint8)
+    header = read_header(imageio.encode_image(image, ext))
+    assert (header.width, header.height) == (74, 37)
+    assert header.format == {".jpg": "jpeg", ".png": "png", ".webp": "webp", ".tif": "tiff"}[ext]
+
+
+def test_header_errors():
+    with pytest.raises(UnsupportedFormatError):
+        read_header(b"GIF89a....")
+    with pytest.raises(CorruptHeaderError):
+        read_header(b"\x89PNG\r\n\x1a\n\x00\x00")
+    with pytest.raises(CorruptHeaderError):
+        read_header(b"\xff\xd8\xff\xe0\x00\x10JFIF\x00")
+
+
+def error_of(data: bytes) -> tuple[int, str]:
+    with pytest.raises(ApiError) as info:
+        decode_upload(data, SETTINGS)
+    return info.value.status, info.value.code
+
+
+def test_limits_and_aspect():
+    ok = np.zeros((100, 200, 3), np.uint8)
+    assert decode_upload(imageio.encode_image(ok, ".png"), SETTINGS).image.shape == (100, 200, 3)
+    assert error_of(imageio.encode_image(np.zeros((250, 500, 3), np.uint8), ".png")) == (
+        413,
+        "image_too_large",
+    )
+    assert error_of(imageio.encode_image(np.zeros((100, 150, 3), np.uint8), ".png")) == (
+        422,
+        "not_equirectangular",
+    )
+    assert error_of(b"x" * 2_000_001) == (413, "upload_too_large")
+    assert error_of(b"") == (422, "empty_upload")
+
+
+def test_notes_report_every_change():
+    rgba = np.zeros((100, 200, 4), np.uint8)
+    decoded = decode_upload(imageio.encode_image(rgba, ".png"), SETTINGS)
+    assert decoded.image.shape == (100, 200, 3) and decoded.notes == ["alpha channel dropped"]
+    wide = np.zeros((100, 201), np.uint16)
+    decoded = decode_upload(imageio.encode_image(wide, ".png"), SETTINGS)
+    assert decoded.image.shape == (100, 200) and decoded.image.dtype == np.uint16
+    assert decoded.notes == ["resized from 201x100 to 200x100 to be exactly 2:1"]
+    assert (decoded.width, decoded.height) == (201, 100)
