@@ -42,17 +42,23 @@ def labelled(image: np.ndarray, text: str) -> np.ndarray:
     return np.vstack([bar, cell])
 
 
+# Only images whose own licence allows redistribution: ZInD's sample tour (Apache-2.0). The
+# MIT repositories ship images of data sets with their own, non-commercial terms.
+PERMISSIVE = {"Apache-2.0"}
+
+
 def real_panoramas(folder: Path, count: int) -> list[tuple[str, np.ndarray]]:
-    """Up to ``count`` panoramas of ``folder``, evenly spread over its sorted file list."""
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_EXTS)
+    """Up to ``count`` indoor panoramas of ``folder`` whose licence allows redistribution
+    (``PERMISSIVE`` in its SOURCES.tsv), evenly spread over the sorted list."""
+    from service.datasets import real_panoramas as listed
+
+    files = [
+        p.path
+        for p in sorted(listed(folder), key=lambda p: p.path.name)
+        if p.kind == "indoor" and p.licence in PERMISSIVE
+    ]
     picks = [files[int(i)] for i in np.linspace(0, len(files) - 1, count)] if files else []
-    out = []
-    for path in dict.fromkeys(picks):
-        try:
-            out.append((f"REAL: {path.stem[:58]}", imageio.read_image(path)))
-        except ValueError:
-            continue
-    return out
+    return [(f"REAL: {path.stem[:58]}", imageio.read_image(path)) for path in dict.fromkeys(picks)]
 
 
 def main() -> None:
