@@ -1,0 +1,39 @@
+"""Upright model latency on this CPU: one 442x221 forward pass, and the 8-view TTA estimate.
+
+    python bench/bench_upright.py [--repeats 30] [--threads 0]
+
+The TTA figure is ``UprightEstimator.estimate`` on an image already at the model's input size
+(8 views in one batch, mapped back and combined); the resize from a full panorama is excluded.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import onnxruntime as ort
+from timing import median_ms
+
+from service.upright import UprightEstimator
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=30)
+    parser.add_argument("--threads", type=int, default=0, help="ORT intra-op threads (0: all)")
+    args = parser.parse_args()
+    for name in ("upright", "upright-angles"):
+        estimator = UprightEstimator.from_models_dir(name=name, threads=args.threads)
+        h, w = estimator.input_hw
+        image = np.random.default_rng(0).integers(0, 256, (h, w, 3), dtype=np.uint8)
+        single = median_ms(lambda e=estimator, i=image: e.predict(i[None]), args.repeats)
+        tta = median_ms(lambda e=estimator, i=image: e.estimate(i, augment=True), args.repeats)
+        print(
+            f"{estimator.manifest.name}: {w}x{h} forward {single:6.1f} ms, "
+            f"8-view TTA estimate {tta:6.1f} ms (median of {args.repeats})"
+        )
+    print(f"onnxruntime {ort.__version__}, threads {args.threads or 'default'}")
+
+
+if __name__ == "__main__":
+    main()
