@@ -35,7 +35,7 @@ from service.schemas import (
     UprightResponse,
 )
 from service.settings import Settings
-from service.upright import UprightEstimate, UprightEstimator
+from service.upright import UprightEstimate, UprightEstimator, vector_summary
 
 ERROR_RESPONSES = {
     status: {"model": ErrorResponse, "description": text}
@@ -109,12 +109,8 @@ def upright_fields(
     timings: dict[str, float],
 ) -> dict:
     """The fields shared by /upright and /pipeline for an up vector (estimated or given)."""
-    pitch, roll = rotation.vector_to_pitch_roll(v)
     return {
-        "upright": [float(x) for x in v],
-        "tilt_deg": rotation.tilt_deg(v),
-        "pitch_deg": pitch,
-        "roll_deg": roll,
+        **vector_summary(v),
         "rotation": rotation.align_rotation(v).tolist(),
         "confidence": estimate.confidence if estimate else None,
         "spread_deg": estimate.spread_deg if estimate else None,
@@ -137,14 +133,10 @@ def parse_vector(text: str | None) -> np.ndarray | None:
         raise errors.ApiError(422, "invalid_upright", f"upright must be 'x,y,z': {exc}") from exc
 
 
-def encoded_image(image: np.ndarray, image_format: str) -> EncodedImage:
-    data = imageio.encode_image(image, ".jpg" if image_format == "jpeg" else ".png")
-    return EncodedImage(
-        media_type=MEDIA_TYPES[image_format],
-        width=image.shape[1],
-        height=image.shape[0],
-        data=base64.b64encode(data).decode("ascii"),
-    )
+def encoded(media_type: str, shape: tuple[int, ...], data: bytes | None) -> EncodedImage:
+    """An ``EncodedImage``; ``data`` None leaves it empty (the bytes travel as a part)."""
+    payload = "" if data is None else base64.b64encode(data).decode("ascii")
+    return EncodedImage(media_type=media_type, width=shape[1], height=shape[0], data=payload)
 
 
 def multipart_body(parts: list[tuple[str, bytes]]) -> tuple[bytes, str]:
@@ -359,40 +351,31 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 resources.metrics.record_inference(model, result.estimate.inference_ms / 1000)
             resources.metrics.record_inference("depth", result.timings_ms["depth"] / 1000)
             timings = {"decode": decode_ms, **result.timings_ms}
-            aligned = encoded_image(result.aligned_image, image_format)
+            ext = ".jpg" if image_format == "jpeg" else ".png"
+            aligned = imageio.encode_image(result.aligned_image, ext)
             exr = imageio.encode_depth_exr(result.depth)
-            fields = upright_fields(decoded, result.vector, result.estimate, timings)
-            depth_info = {
-                "media_type": EXR_MEDIA_TYPE,
-                "width": result.depth.shape[1],
-                "height": result.depth.shape[0],
-            }
-            if output == "json":
-                body = PipelineResponse(
-                    **fields,
-                    applied=result.applied,
-                    derotated=result.derotated,
-                    threshold_deg=psi,
-                    aligned_image=aligned,
-                    depth=EncodedImage(**depth_info, data=base64.b64encode(exr).decode("ascii")),
-                )
-                return JSONResponse(body.model_dump())
-            meta = PipelineResponse(
-                **fields,
+            inline = output == "json"
+            body = PipelineResponse(
+                **upright_fields(decoded, result.vector, result.estimate, timings),
                 applied=result.applied,
                 derotated=result.derotated,
                 threshold_deg=psi,
-                aligned_image=aligned.model_copy(update={"data": ""}),
-                depth=EncodedImage(**depth_info, data=""),
+                aligned_image=encoded(
+                    MEDIA_TYPES[image_format],
+                    result.aligned_image.shape,
+                    aligned if inline else None,
+                ),
+                depth=encoded(EXR_MEDIA_TYPE, result.depth.shape, exr if inline else None),
             )
-            body, content_type = multipart_body(
-                [
-                    ("application/json", meta.model_dump_json().encode()),
-                    (aligned.media_type, base64.b64decode(aligned.data)),
-                    (EXR_MEDIA_TYPE, exr),
-                ]
-            )
-            return Response(body, media_type=content_type)
+            if inline:
+                return JSONResponse(body.model_dump())
+            parts = [
+                ("application/json", body.model_dump_json().encode()),
+                (MEDIA_TYPES[image_format], aligned),
+                (EXR_MEDIA_TYPE, exr),
+            ]
+            content, content_type = multipart_body(parts)
+            return Response(content, media_type=content_type)
 
         return await resources.pool.run(work)
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from service import imageio, rotation
 from service.progress import progress
+from service.upright import vector_summary
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
 
@@ -150,15 +151,7 @@ class RemoteRunner:
 
 
 def _vector_json(v: np.ndarray, model: str, notes: list[str]) -> dict:
-    pitch, roll = rotation.vector_to_pitch_roll(v)
-    return {
-        "upright": [float(x) for x in v],
-        "tilt_deg": rotation.tilt_deg(v),
-        "pitch_deg": pitch,
-        "roll_deg": roll,
-        "model": model,
-        "notes": notes,
-    }
+    return {**vector_summary(v), "model": model, "notes": notes}
 
 
 def _parse_upright(text: str | None) -> np.ndarray | None:

@@ -42,6 +42,17 @@ class UprightEstimate:
     inference_ms: float
 
 
+def vector_summary(v: np.ndarray) -> dict[str, float | list[float]]:
+    """``upright`` [x, y, z], ``tilt_deg``, ``pitch_deg``, ``roll_deg`` of a unit up vector."""
+    pitch, roll = rotation.vector_to_pitch_roll(v)
+    return {
+        "upright": [float(x) for x in v],
+        "tilt_deg": rotation.tilt_deg(v),
+        "pitch_deg": pitch,
+        "roll_deg": roll,
+    }
+
+
 def polar_azimuth_to_vector(angles_deg: np.ndarray) -> np.ndarray:
     """(N, 2) polar angle from +z and azimuth from +x towards +y, degrees -> (N, 3) unit vectors."""
     polar, azimuth = np.radians(angles_deg[:, 0]), np.radians(angles_deg[:, 1])

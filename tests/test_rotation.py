@@ -413,3 +413,39 @@ def test_nearest_for_labels_keeps_label_set():
     u, v = rc.lonlat_to_pixel(*rc.direction_to_lonlat(src), 128, 64)
     want = labels[np.clip(np.round(v).astype(int), 0, 63), np.round(u).astype(int) % 128]
     assert np.mean(out == want) > 0.97
+
+
+def test_perspective_pixel_to_direction_frame():
+    rotation = rc.align_rotation(rc.pitch_roll_to_vector(20, -35)).T @ rc.yaw_matrix(0.7)
+    w, h = 101, 61
+    centre = rc.perspective_pixel_to_direction(50, 30, rotation, 90.0, w, h)
+    np.testing.assert_allclose(centre, rotation @ [1.0, 0.0, 0.0], atol=1e-12)
+    # the left and right edges of the image (pixel borders) are fov / 2 either side
+    right = rc.perspective_pixel_to_direction(w - 0.5, 30, rotation, 90.0, w, h)
+    left = rc.perspective_pixel_to_direction(-0.5, 30, rotation, 90.0, w, h)
+    assert rc.angular_error_deg(left, centre) == pytest.approx(45.0)
+    assert rc.angular_error_deg(right, centre) == pytest.approx(45.0)
+    assert np.dot(right, rotation @ [0.0, -1.0, 0.0]) > 0.7  # image right is the view's -y
+    up = rc.perspective_pixel_to_direction(50, 0, rotation, 90.0, w, h)
+    assert np.dot(up - centre, rotation @ [0.0, 0.0, 1.0]) > 0.5  # row 0 is the view's up
+    # a straight image line is a great circle: all its directions share one plane
+    d = rc.perspective_pixel_to_direction(np.linspace(0, 100, 9), np.linspace(3, 55, 9), rotation,
+                                          90.0, w, h)  # fmt: skip
+    normal = np.cross(d[0], d[-1])
+    assert np.abs(d @ normal).max() < 1e-12
+    with pytest.raises(ValueError, match="fov"):
+        rc.perspective_focal(64, 180.0)
+
+
+def test_perspective_view_samples_the_panorama():
+    height = 128
+    d = rc.equirect_directions(height, 2 * height)
+    image = np.round((d + 1.0) * 100.0).astype(np.float32)  # smooth function of the direction
+    # the last view looks straight up: samples wrap across the seam and the pole
+    rotations = [rc.align_rotation(rc.pitch_roll_to_vector(-60, 150)), rc.align_rotation([1, 0, 0])]
+    for rotation in (np.eye(3), *rotations):
+        view = rc.perspective_view(image, rotation, 100.0, (40, 48))
+        want = (rc.perspective_pixel_to_direction(*np.meshgrid(np.arange(48), np.arange(40)),
+                                                  rotation, 100.0, 48, 40) + 1.0) * 100.0  # fmt: skip
+        assert view.shape == (40, 48, 3) and view.dtype == np.float32
+        assert np.abs(view - want).max() < 2.0  # bilinear over ~1.4 degree pixels

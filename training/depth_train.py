@@ -7,9 +7,6 @@ Validation: Abs Rel after median scaling on held-out scenes (seeds disjoint from
 from __future__ import annotations
 
 import argparse
-import json
-import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -18,17 +15,13 @@ import torch
 from service import preprocess
 from service.depth_metrics import depth_metrics
 from training import augment
-from training.checkpoint import Checkpoints
 from training.depth_data import build_depth_cache, depth_batches
 from training.depth_model import DepthNet, gradient_loss, scale_invariant_loss
 from training.export import export_depth
+from training.loop import run_epochs
 
 TRAIN_FIRST_SEED = 2_000_000
 VAL_FIRST_SEED = 3_000_000  # eval-depth uses seeds from 4_000_000 on
-
-
-def _plain(args: argparse.Namespace) -> dict:
-    return {k: v for k, v in vars(args).items() if k != "func"}
 
 
 def predict(model: DepthNet, rgb: np.ndarray, device: str) -> np.ndarray:
@@ -63,54 +56,23 @@ def run(args: argparse.Namespace) -> int:
     model = DepthNet(frozen_blocks=args.frozen_blocks).to(args.device)
     trainable = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(trainable, lr=args.lr, weight_decay=1e-4)
-    scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, factor=0.3, patience=4)
     rng = np.random.default_rng(args.seed)
-    checkpoints = Checkpoints(workdir)
-    state = checkpoints.resume(model, optimizer, scheduler, rng, args.device)
-    if state is None:
-        state = {"samples": 0, "best": math.inf, "history": []}
-    else:
-        print(f"resumed from {checkpoints.last} at {state['samples']} samples", flush=True)
     stream = depth_batches(train, args.batch_size, rng)
-    started = time.monotonic()
-    log = (workdir / "log.jsonl").open("a")
-    while state["samples"] < args.max_samples:
-        model.train()
-        losses = []
-        epoch_start = time.monotonic()
-        for _ in range(max(1, args.epoch_samples // args.batch_size)):
-            images, depths = next(stream)
-            images = np.stack([augment.photometric(image, rng) for image in images])
-            x = torch.from_numpy(preprocess.normalise(images)).to(args.device)
-            target = torch.from_numpy(np.ascontiguousarray(depths)[:, None]).to(args.device)
-            log_depth = model.log_depth(x)
-            loss = scale_invariant_loss(log_depth, target) + 0.5 * gradient_loss(log_depth, target)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            losses.append(loss.item())
-            state["samples"] += len(images)
-        metrics = depth_metrics(predict(model, val.rgb, args.device), np.asarray(val.depth))
-        scheduler.step(metrics["abs_rel"])
-        record = {
-            "samples": state["samples"],
-            "loss": float(np.mean(losses)),
-            "lr": optimizer.param_groups[0]["lr"],
-            "samples_per_s": len(losses) * args.batch_size / (time.monotonic() - epoch_start),
-            **metrics,
-        }
-        state["history"].append(record)
-        log.write(json.dumps(record) + "\n")
-        log.flush()
-        print(json.dumps(record), flush=True)
-        improved = metrics["abs_rel"] < state["best"]
-        state["best"] = min(state["best"], metrics["abs_rel"])
-        checkpoints.save(model, optimizer, scheduler, rng, state, _plain(args), improved)
-        if args.max_minutes and (time.monotonic() - started) / 60 > args.max_minutes:
-            print("stopping: --max-minutes reached", flush=True)
-            break
+
+    def step() -> tuple[torch.Tensor, int]:
+        images, depths = next(stream)
+        images = np.stack([augment.photometric(image, rng) for image in images])
+        x = torch.from_numpy(preprocess.normalise(images)).to(args.device)
+        target = torch.from_numpy(np.ascontiguousarray(depths)[:, None]).to(args.device)
+        log_depth = model.log_depth(x)
+        loss = scale_invariant_loss(log_depth, target) + 0.5 * gradient_loss(log_depth, target)
+        return loss, len(images)
+
+    def validate() -> dict[str, float]:
+        return depth_metrics(predict(model, val.rgb, args.device), np.asarray(val.depth))
+
+    state = run_epochs(args, workdir, model, optimizer, rng, step, validate, "abs_rel")
     if args.export:
-        checkpoints.load_best(model)
         export_depth(model.cpu(), Path(args.export), (height, 2 * height), state)
         print(f"exported {args.export}", flush=True)
     return 0

@@ -9,9 +9,6 @@ last checkpoint. The same command with a larger ``--max-samples``, ``--real-pose
 from __future__ import annotations
 
 import argparse
-import json
-import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -20,14 +17,9 @@ import torch
 from service import datasets, preprocess, rotation
 from service.upright import vector_to_polar_azimuth
 from training import augment, upright_data
-from training.checkpoint import Checkpoints
 from training.export import export_upright
+from training.loop import run_epochs
 from training.upright_model import UprightNet, angles_loss, vector_loss
-
-
-def _plain(args: argparse.Namespace) -> dict:
-    """The command line as saved in checkpoints (without the handler)."""
-    return {k: v for k, v in vars(args).items() if k != "func"}
 
 
 def _tensor(images: np.ndarray, device: str) -> torch.Tensor:
@@ -137,51 +129,24 @@ def run(args: argparse.Namespace) -> int:
     optimizer = torch.optim.SGD(
         model.parameter_groups(args.lr_new, args.lr_pretrained), momentum=0.9, nesterov=True
     )
-    scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, factor=0.1, patience=10)
     rng = np.random.default_rng(args.seed)
-    checkpoints = Checkpoints(workdir)
-    state = checkpoints.resume(model, optimizer, scheduler, rng, args.device)
-    if state is None:
-        state = {"samples": 0, "best": math.inf, "history": []}
-    else:
-        print(f"resumed from {checkpoints.last} at {state['samples']} samples", flush=True)
-
     stream = mixed_batches(train_caches, args.batch_size, rng)
-    started = time.monotonic()
-    log = (workdir / "log.jsonl").open("a")
-    while state["samples"] < args.max_samples:
-        model.train()
-        losses = []
-        epoch_start = time.monotonic()
-        for _ in range(max(1, args.epoch_samples // args.batch_size)):
-            images, vectors = augment.augment_batch(*next(stream), rng)
-            loss = _loss(model, _tensor(images, args.device), vectors)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            losses.append(loss.item())
-            state["samples"] += len(images)
-        metrics = validate(model, val_cache, args.device)
-        scheduler.step(metrics["mean_deg"])
-        record = {
-            "samples": state["samples"],
-            "loss": float(np.mean(losses)),
-            "lr": [g["lr"] for g in optimizer.param_groups],
-            "samples_per_s": len(losses) * args.batch_size / (time.monotonic() - epoch_start),
-            **metrics,
-        }
-        state["history"].append(record)
-        log.write(json.dumps(record) + "\n")
-        log.flush()
-        print(json.dumps(record), flush=True)
-        improved = metrics["mean_deg"] < state["best"]
-        state["best"] = min(state["best"], metrics["mean_deg"])
-        checkpoints.save(model, optimizer, scheduler, rng, state, _plain(args), improved)
-        if args.max_minutes and (time.monotonic() - started) / 60 > args.max_minutes:
-            print("stopping: --max-minutes reached", flush=True)
-            break
+
+    def step() -> tuple[torch.Tensor, int]:
+        images, vectors = augment.augment_batch(*next(stream), rng)
+        return _loss(model, _tensor(images, args.device), vectors), len(images)
+
+    state = run_epochs(
+        args,
+        workdir,
+        model,
+        optimizer,
+        rng,
+        step,
+        lambda: validate(model, val_cache, args.device),
+        "mean_deg",
+    )
     if args.export:
-        checkpoints.load_best(model)
         export_upright(model.cpu(), Path(args.export), args.input_size, state)
         print(f"exported {args.export}", flush=True)
     return 0

@@ -1,0 +1,400 @@
+"""Geometric refinement of a learned up vector with the vertical vanishing point.
+
+The CNN's up vector ``v0`` is robust (it has the right sign) but coarse, a few to tens of
+degrees off. In man-made scenes the vertical edges are great circles through the true up
+vector, so the line segments of the panorama pin it down to a fraction of a degree:
+
+1. ``detect_segments``: the panorama (shrunk to at most ``MAX_HEIGHT`` rows so that the cost
+   does not grow with the input) is sampled into pinhole views by the rotation core
+   (``rotation.perspective_view``); OpenCV's line segment detector finds segments in each, and
+   each segment's endpoints become unit directions d1, d2 in the panorama's frame. A segment
+   is its great circle's unit normal n = (d1 x d2) / |d1 x d2|, weighted by its angular length.
+2. ``refine_upright``: a vertical segment has n . v = 0. Segments with |n . v0| < sin(gate)
+   (gate = ``max_deviation_deg``) are the only ones a vertical within the gate can explain.
+   Intersections n_i x n_j of pairs of the longest ones are candidate vanishing points; the
+   one within the gate of v0 with the largest robust support wins (in a Manhattan room the
+   horizontal vanishing points lie >= 60 degrees from a v0 that is <= 30 degrees off, so this
+   is the vertical family). It is polished by iteratively reweighted least squares,
+   min sum w (n . v)^2 over unit v (the smallest eigenvector of sum w n n^T) with Cauchy
+   weights and a shrinking residual gate.
+3. The result is accepted only with enough inliers (count and total length) whose directions
+   cover enough azimuth sectors around v, within the gate of v0; otherwise v0 is returned.
+   The sign always follows v0.
+
+Contract: ``refine_upright(...).vector`` is v0 (normalised) when ``refined`` is False, and
+otherwise within ``max_deviation_deg`` of v0. A v0 that is far off can be "refined" onto a
+different line family (e.g. a horizontal vanishing point) only if that family lies within the
+gate of v0; refinement sharpens a prior, it does not replace it.
+
+Frame and units: the rotation core's (``service/rotation.py``, ``CONVENTIONS.md``); vectors
+are unit 3-vectors in the input panorama's frame, angles are degrees unless a name says
+radians.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from service import rotation as rc
+from service.preprocess import to_rgb8
+
+MAX_HEIGHT = 512  # panoramas are shrunk to at most 1024 x 512 before the views are sampled
+VIEW_SIZE = 288  # pixels, width = height of each pinhole view
+VIEW_FOV_DEG = 100.0
+MIN_SEGMENT_PX = 12.0  # shortest segment kept, in view pixels (about 4 degrees)
+AZIMUTH_SECTORS = 8
+
+_CANDIDATE_SEGMENTS = 48  # the longest gated segments whose pairwise intersections are tried
+_SCORE_TOLERANCE_DEG = 1.5
+_INLIER_DEG = 1.0
+
+
+@dataclass(frozen=True)
+class LineSegments:
+    """Line segments of a panorama as great circles, in the panorama's frame.
+
+    ``normals``: (N, 3) unit normals of the segments' great circles (sign arbitrary);
+    ``lengths``: (N,) angular lengths in radians; ``midpoints``: (N, 3) unit directions of the
+    segments' middles.
+    """
+
+    normals: np.ndarray
+    lengths: np.ndarray
+    midpoints: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.lengths)
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """The outcome of ``refine_upright``.
+
+    ``vector``: unit up vector in the input's frame, the refined one when ``refined`` and v0
+    (normalised) otherwise. ``inliers``: segments within ``_INLIER_DEG`` of the vertical
+    found (0 if none was found); ``azimuth_coverage``: how many of the 8 azimuth sectors (45
+    degrees each, around the vertical) hold inliers; ``residual_deg``: their length-weighted
+    RMS angle to the vertical vanishing point (NaN if none); ``reason``: "refined" or why v0
+    was kept; ``confidence`` in [0, 1]: the strength of the line evidence (inlier length,
+    coverage, residual), reported for a rejected candidate too; ``correction_deg``: the angle
+    between the candidate and v0 (NaN if none was found).
+    """
+
+    vector: np.ndarray
+    refined: bool
+    inliers: int
+    azimuth_coverage: int
+    residual_deg: float
+    reason: str
+    confidence: float
+    correction_deg: float = math.nan
+
+
+# --------------------------------------------------------------------------------------------
+# Line segments
+# --------------------------------------------------------------------------------------------
+
+
+def view_rotations() -> list[np.ndarray]:
+    """Rotations (see ``rotation.perspective_pixel_to_direction``) of the default views: eight
+    around the horizon every 45 degrees, one straight up and one straight down."""
+    views = [rc.yaw_matrix(k * math.pi / 4.0) for k in range(8)]
+    views.append(rc.axis_angle_matrix(np.array([0.0, 1.0, 0.0]), -math.pi / 2.0))  # up
+    views.append(rc.axis_angle_matrix(np.array([0.0, 1.0, 0.0]), math.pi / 2.0))  # down
+    return views
+
+
+@functools.lru_cache(maxsize=8)
+def _view_maps(in_hw: tuple[int, int], size: int, fov_deg: float) -> list[tuple]:
+    """Fixed-point ``cv2.remap`` maps of the default views for a panorama padded by 1 pixel."""
+    maps = []
+    for rotation in view_rotations():
+        map_u, map_v = rc.perspective_map(rotation, fov_deg, (size, size), in_hw, pad=1)
+        maps.append(cv2.convertMaps(map_u, map_v, cv2.CV_16SC2))
+    return maps
+
+
+def _grey(image: np.ndarray) -> np.ndarray:
+    """uint8 grey panorama of at most ``MAX_HEIGHT`` rows (area interpolation when shrinking)."""
+    rc.check_equirect(image)
+    grey = cv2.cvtColor(to_rgb8(image), cv2.COLOR_RGB2GRAY)
+    if grey.shape[0] > MAX_HEIGHT:
+        grey = cv2.resize(grey, (2 * MAX_HEIGHT, MAX_HEIGHT), interpolation=cv2.INTER_AREA)
+    return grey
+
+
+def detect_segments(
+    image: np.ndarray,
+    view_size: int = VIEW_SIZE,
+    fov_deg: float = VIEW_FOV_DEG,
+    min_length_px: float = MIN_SEGMENT_PX,
+) -> LineSegments:
+    """Line segments of an equirectangular panorama as great circles (see ``LineSegments``).
+
+    ``image``: H x 2H, grey or RGB(A), uint8/uint16/float32. It is shrunk to at most 1024 x 512
+    and sampled into ten ``view_size`` pinhole views of ``fov_deg`` (``view_rotations``) by
+    the rotation core; OpenCV's line segment detector (scale 1, so its coordinates follow the
+    pixel-centres-at-integers convention) runs on each and segments shorter than
+    ``min_length_px`` view pixels are dropped. Overlapping views may report a segment twice.
+    """
+    grey = _grey(image)
+    padded = rc.pad_for_sampling(grey, 1)
+    lsd = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD, 1.0)
+    normals, lengths, mids = [], [], []
+    maps = _view_maps(grey.shape, int(view_size), float(fov_deg))
+    for rotation, (map_a, map_b) in zip(view_rotations(), maps, strict=True):
+        view = cv2.remap(padded, map_a, map_b, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        lines = lsd.detect(view)[0]
+        if lines is None:
+            continue
+        lines = lines.reshape(-1, 4).astype(np.float64)
+        keep = np.hypot(lines[:, 2] - lines[:, 0], lines[:, 3] - lines[:, 1]) >= min_length_px
+        lines = lines[keep]
+        if len(lines) == 0:
+            continue
+        ends = rc.perspective_pixel_to_direction(
+            lines[:, [0, 2]], lines[:, [1, 3]], rotation, fov_deg, view_size, view_size
+        )
+        d1, d2 = ends[:, 0], ends[:, 1]
+        cross = np.cross(d1, d2)
+        sin_len = np.linalg.norm(cross, axis=1)
+        normals.append(cross / sin_len[:, None])
+        lengths.append(np.arctan2(sin_len, np.sum(d1 * d2, axis=1)))
+        mid = d1 + d2
+        mids.append(mid / np.linalg.norm(mid, axis=1, keepdims=True))
+    if not normals:
+        empty = np.zeros((0, 3))
+        return LineSegments(empty, np.zeros(0), empty.copy())
+    return LineSegments(np.concatenate(normals), np.concatenate(lengths), np.concatenate(mids))
+
+
+# --------------------------------------------------------------------------------------------
+# Vanishing points
+# --------------------------------------------------------------------------------------------
+
+
+def _residual_deg(normals: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Angle in degrees between direction ``v`` and each segment's great circle."""
+    return np.degrees(np.arcsin(np.clip(np.abs(normals @ v), 0.0, 1.0)))
+
+
+def _orient(v: np.ndarray, v0: np.ndarray) -> np.ndarray:
+    v = v / np.linalg.norm(v)
+    return -v if float(v @ v0) < 0 else v
+
+
+def _best_candidate(
+    normals: np.ndarray, weights: np.ndarray, v0: np.ndarray, max_deviation_deg: float
+) -> np.ndarray | None:
+    """The pairwise intersection of long segments, within the gate of ``v0``, that the most
+    (length-weighted, truncated quadratic) segment support agrees with; None if none."""
+    top = np.argsort(-weights)[:_CANDIDATE_SEGMENTS]
+    i, j = np.triu_indices(len(top), k=1)
+    cand = np.cross(normals[top[i]], normals[top[j]])
+    norm = np.linalg.norm(cand, axis=1)
+    ok = norm > math.sin(math.radians(5.0))  # nearly the same great circle: no intersection
+    cand = cand[ok] / norm[ok, None]
+    cand *= np.sign(cand @ v0)[:, None] + (cand @ v0 == 0)[:, None]
+    cand = cand[cand @ v0 >= math.cos(math.radians(max_deviation_deg))]
+    cand = np.concatenate([cand, v0[None]])  # v0 itself is a candidate too
+    tol = math.sin(math.radians(_SCORE_TOLERANCE_DEG))
+    score = (weights * np.clip(1.0 - ((cand @ normals.T) / tol) ** 2, 0.0, None)).sum(axis=1)
+    if score.max() <= 0:
+        return None
+    return cand[int(np.argmax(score))]
+
+
+def _polish(normals: np.ndarray, weights: np.ndarray, v: np.ndarray, v0: np.ndarray) -> np.ndarray:
+    """Iteratively reweighted least squares, min sum w rho(n . v) over unit v, with Cauchy
+    weights and a residual gate shrinking from 3 to 1 degrees."""
+    for gate_deg, scale_deg in ((3.0, 1.0), (2.0, 0.6), (1.5, 0.4), (1.0, 0.3), (1.0, 0.3)):
+        r = _residual_deg(normals, v)
+        w = weights * (r < gate_deg) / (1.0 + (r / scale_deg) ** 2)
+        if np.count_nonzero(w) < 3:
+            break
+        scatter = (normals * w[:, None]).T @ normals
+        _, vectors = np.linalg.eigh(scatter)
+        v = _orient(vectors[:, 0], v0)
+    return v
+
+
+def azimuth_sectors(
+    midpoints: np.ndarray, v: np.ndarray, weights: np.ndarray | None = None, sectors: int = 8
+) -> np.ndarray:
+    """Per azimuth sector around ``v`` (``sectors`` equal sectors), the total weight of the
+    directions ``midpoints`` (N, 3) that fall into it, shape (sectors,). Directions within 1
+    degree of +-v have no azimuth and count nowhere."""
+    v = rc.as_unit_vector(v)
+    e1 = np.cross(v, [1.0, 0.0, 0.0] if abs(v[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(v, e1)
+    x, y = midpoints @ e1, midpoints @ e2
+    w = np.ones(len(midpoints)) if weights is None else np.asarray(weights, dtype=np.float64)
+    has_azimuth = np.hypot(x, y) > math.sin(math.radians(1.0))
+    index = np.floor((np.arctan2(y, x) + math.pi) / (2.0 * math.pi) * sectors).astype(int)
+    index = np.clip(index, 0, sectors - 1)
+    return np.bincount(index[has_azimuth], w[has_azimuth], minlength=sectors)
+
+
+def line_confidence(inlier_length_rad: float, coverage: int, residual_deg: float) -> float:
+    """Strength in [0, 1] of vertical line evidence: saturating in the inliers' total angular
+    length (0.63 at 2 radians), rising with the covered azimuth sectors (full at 6 of 8) and
+    falling with the RMS residual (0.5 at 0.5 degrees)."""
+    if not math.isfinite(residual_deg):
+        return 0.0
+    length = 1.0 - math.exp(-inlier_length_rad / 2.0)
+    spread = min(1.0, max(0, coverage - 1) / 5.0)
+    fit = 1.0 / (1.0 + (residual_deg / 0.5) ** 2)
+    return float(np.clip(length * spread * fit, 0.0, 1.0))
+
+
+def refine_upright(
+    image: np.ndarray,
+    v0: np.ndarray | list[float] | tuple[float, ...],
+    max_deviation_deg: float = 30.0,
+    min_inliers: int = 12,
+    min_inlier_length_deg: float = 60.0,
+    min_sectors: int = 3,
+    segments: LineSegments | None = None,
+) -> Refinement:
+    """Sharpen the learned up vector ``v0`` with the panorama's vertical vanishing point.
+
+    ``image``: H x 2H panorama, grey or RGB(A), uint8/uint16/float32, in the frame of ``v0``;
+    ``v0``: the prior up vector (any length; its sign decides up against down). The vertical
+    is searched within ``max_deviation_deg`` of v0 and accepted with at least ``min_inliers``
+    inlier segments (within 1 degree of it) of total angular length ``min_inlier_length_deg``
+    covering at least ``min_sectors`` of 8 azimuth sectors around it; otherwise v0 is kept
+    (normalised), ``refined`` is False and ``reason`` says why. The result always has a
+    positive dot product with v0 and, when refined, lies within ``max_deviation_deg`` of it.
+    ``segments`` may pass ``detect_segments(image)`` computed before.
+    """
+    v0 = rc.as_unit_vector(v0)
+    if segments is None:
+        segments = detect_segments(image)
+    gate = math.sin(math.radians(max_deviation_deg))
+    keep = np.abs(segments.normals @ v0) < gate
+    normals, weights = segments.normals[keep], segments.lengths[keep]
+    mids = segments.midpoints[keep]
+
+    def fallback(reason: str, **evidence: float) -> Refinement:
+        return Refinement(
+            v0,
+            False,
+            int(evidence.get("inliers", 0)),
+            int(evidence.get("coverage", 0)),
+            float(evidence.get("residual", math.nan)),
+            reason,
+            float(evidence.get("confidence", 0.0)),
+            float(evidence.get("correction", math.nan)),
+        )
+
+    if len(normals) < max(3, min_inliers):
+        return fallback(f"too few line segments near the prior's vertical ({len(normals)})")
+    start = _best_candidate(normals, weights, v0, max_deviation_deg)
+    if start is None:
+        return fallback("no vanishing point supported within the gate")
+    v = _polish(normals, weights, start, v0)
+    r = _residual_deg(normals, v)
+    inlier = r < _INLIER_DEG
+    count = int(np.count_nonzero(inlier))
+    length = float(weights[inlier].sum())
+    residual = (
+        float(np.sqrt(np.sum(weights[inlier] * r[inlier] ** 2) / length)) if count else math.nan
+    )
+    coverage = int(np.count_nonzero(azimuth_sectors(mids[inlier], v, weights[inlier]) > 0))
+    correction = float(rc.angular_error_deg(v, v0))
+    evidence = {
+        "inliers": count,
+        "coverage": coverage,
+        "residual": residual,
+        "confidence": line_confidence(length, coverage, residual),
+        "correction": correction,
+    }
+    if count < min_inliers or math.degrees(length) < min_inlier_length_deg:
+        return fallback(
+            f"weak vertical line evidence ({count} inliers, {math.degrees(length):.0f} degrees)",
+            **evidence,
+        )
+    if coverage < min_sectors:
+        return fallback(f"vertical lines cover {coverage} of 8 azimuth sectors", **evidence)
+    if correction > max_deviation_deg:
+        return fallback(f"vertical {correction:.1f} degrees from the prior", **evidence)
+    return Refinement(
+        v,
+        True,
+        count,
+        coverage,
+        residual,
+        "refined",
+        evidence["confidence"],
+        correction,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Manhattan yaw
+# --------------------------------------------------------------------------------------------
+
+
+def manhattan_yaw(
+    image: np.ndarray,
+    v: np.ndarray | list[float] | tuple[float, ...],
+    segments: LineSegments | None = None,
+    min_support_deg: float = 60.0,
+) -> float | None:
+    """Longitude in degrees, in [-45, 45), of a horizontal room axis in the aligned panorama.
+
+    ``v``: the (refined) up vector of ``image``. The aligned panorama is
+    ``rotate(image, align_rotation(v))``; its room axes (the horizontal vanishing points of a
+    Manhattan scene) lie at longitudes yaw + k * 90 degrees, so
+    ``rotate(aligned, yaw_matrix(radians(yaw)))`` faces a wall. Each non-vertical segment
+    votes for the horizontal direction its great circle passes through (weighted by length
+    and by how steep the great circle is); the dominant direction modulo 90 degrees is found
+    on a histogram and polished by a weighted circular mean. None when fewer than
+    ``min_support_deg`` degrees of segment length agree within 1 degree.
+    """
+    v = rc.as_unit_vector(v)
+    if segments is None:
+        segments = detect_segments(image)
+    n = segments.normals @ rc.align_rotation(v).T  # normals in the aligned frame
+    horizontal = np.hypot(n[:, 0], n[:, 1])
+    keep = (np.abs(n[:, 2]) > math.sin(math.radians(5.0))) & (horizontal > 0.2)
+    if not np.any(keep):
+        return None
+    n, lengths, steep = n[keep], segments.lengths[keep], horizontal[keep]
+    theta = np.arctan2(n[:, 0], -n[:, 1])  # the horizontal direction (cos t, sin t, 0) ⟂ n
+    phase = np.mod(4.0 * theta, 2.0 * math.pi)  # modulo 90 degrees, as a full turn
+    weights = lengths * steep**2
+    bins = 720
+    hist = np.bincount((phase / (2.0 * math.pi) * bins).astype(int) % bins, weights, bins)
+    kernel = np.exp(-0.5 * (np.arange(-8, 9) / 3.0) ** 2)
+    smooth = np.convolve(np.concatenate([hist[-8:], hist, hist[:8]]), kernel, mode="valid")
+    peak = (np.argmax(smooth) + 0.5) / bins * 2.0 * math.pi
+    for tolerance_deg in (2.0, 1.0):  # on theta, i.e. 4x this on the phase
+        delta = np.angle(np.exp(1j * (phase - peak)))
+        near = np.abs(delta) < math.radians(4.0 * tolerance_deg)
+        if not np.any(near):
+            return None
+        peak = peak + float(np.angle(np.sum(weights[near] * np.exp(1j * delta[near]))))
+    support = math.degrees(float(lengths[near].sum()))
+    if support < min_support_deg:
+        return None
+    yaw = -math.degrees(peak / 4.0)  # longitude of (cos t, sin t, 0) is -t
+    return float((yaw + 45.0) % 90.0 - 45.0)
+
+
+__all__ = [
+    "LineSegments",
+    "Refinement",
+    "azimuth_sectors",
+    "detect_segments",
+    "line_confidence",
+    "manhattan_yaw",
+    "refine_upright",
+    "view_rotations",
+]
