@@ -14,6 +14,7 @@ scenes, a gradient and noise. Timings are only valid on an otherwise idle machin
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 
@@ -84,18 +85,24 @@ def main() -> None:
             rejected.append((seed, scene.params["room_shape"], result.reason))
     errors, prior_errors = np.array(errors), np.array(prior_errors)
     acc = np.array(accepted)
-    print(f"indoor scenes: {len(errors)} at {2 * args.height}x{args.height}, tilt <= "
-          f"{args.max_tilt:g} deg, prior 5..15 deg off (median {np.median(prior_errors):.2f})")  # fmt: skip
+    print(
+        f"indoor scenes: {len(errors)} at {2 * args.height}x{args.height}, tilt <= "
+        f"{args.max_tilt:g} deg, prior 5..15 deg off (median {np.median(prior_errors):.2f})"
+    )
     print(f"accepted refinements: {acc.mean():.1%} ({acc.sum()}/{len(acc)})")
     for name, sel in (("all scenes", np.ones_like(acc)), ("accepted only", acc)):
         e = errors[sel]
         if len(e):
-            print(f"error {name:13s} median {np.median(e):.3f}  p90 {np.percentile(e, 90):.3f}  "
-                  f"p99 {np.percentile(e, 99):.3f}  max {e.max():.3f} deg")  # fmt: skip
+            print(
+                f"error {name:13s} median {np.median(e):.3f}  p90 {np.percentile(e, 90):.3f}  "
+                f"p99 {np.percentile(e, 99):.3f}  max {e.max():.3f} deg"
+            )
     for seed, shape, reason in rejected:
         print(f"  kept v0: seed {seed} ({shape}): {reason}")
-    print(f"time per {2 * args.height}x{args.height} input: median {np.median(times):.1f} ms, "
-          f"p90 {np.percentile(times, 90):.1f} ms")  # fmt: skip
+    print(
+        f"time per {2 * args.height}x{args.height} input: median {np.median(times):.1f} ms, "
+        f"p90 {np.percentile(times, 90):.1f} ms"
+    )
 
     outdoor = []
     for k in range(args.outdoor):
@@ -108,9 +115,29 @@ def main() -> None:
         outdoor.append((result.refined, rc.angular_error_deg(result.vector, v)))
     if outdoor:
         refined = [e for r, e in outdoor if r]
-        print(f"outdoor scenes: {len(outdoor)}, refined {len(refined)}"
-              + (f" (error median {np.median(refined):.3f}, max {max(refined):.3f} deg)"
-                 if refined else ""))  # fmt: skip
+        print(
+            f"outdoor scenes: {len(outdoor)}, refined {len(refined)}"
+            + (
+                f" (error median {np.median(refined):.3f}, max {max(refined):.3f} deg)"
+                if refined
+                else ""
+            )
+        )
+    bare = []  # outdoor scenes without any prism (buildings, trees, poles, road): ground, sky
+    for k in range(args.outdoor):
+        described = synthetic.describe(args.first_seed + k, "outdoor")
+        image = synthetic.render(dataclasses.replace(described, prisms=[], spheres=[]), args.height)
+        v = random_tilt(rng, args.max_tilt)
+        v0 = perturb(rng, v, 5.0, 15.0)
+        result = refine_upright(rc.rotate(image.rgb, rc.align_rotation(v).T), v0)
+        bare.append((result.refined, rc.angular_error_deg(result.vector, v)))
+    if bare:
+        refined = [e for r, e in bare if r]
+        print(
+            f"outdoor scenes with all objects removed (ground and sky): {len(bare)}, "
+            f"refined {len(refined)}"
+            + (f" (errors {', '.join(f'{e:.2f}' for e in refined)} deg)" if refined else "")
+        )
     h = args.height
     gradient = np.repeat(np.linspace(0, 255, 2 * h, dtype=np.uint8)[None], h, axis=0)
     noise = np.random.default_rng(0).integers(0, 256, (h, 2 * h, 3), dtype=np.uint8)

@@ -18,8 +18,10 @@ vector, so the line segments of the panorama pin it down to a fraction of a degr
    min sum w (n . v)^2 over unit v (the smallest eigenvector of sum w n n^T) with Cauchy
    weights and a shrinking residual gate.
 3. The result is accepted only with enough inliers (count and total length) whose directions
-   cover enough azimuth sectors around v, within the gate of v0; otherwise v0 is returned.
-   The sign always follows v0.
+   cover enough azimuth sectors around v on enough distinct great circles (one long floor
+   seam split into many segments counts once), holding a large enough share of the long
+   segments near v0 (accidental intersections of unrelated segments do not), and within the
+   gate of v0; otherwise v0 is returned. The sign always follows v0.
 
 Contract: ``refine_upright(...).vector`` is v0 (normalised) when ``refined`` is False, and
 otherwise within ``max_deviation_deg`` of v0. A v0 that is far off can be "refined" onto a
@@ -48,10 +50,12 @@ VIEW_SIZE = 288  # pixels, width = height of each pinhole view
 VIEW_FOV_DEG = 100.0
 MIN_SEGMENT_PX = 12.0  # shortest segment kept, in view pixels (about 4 degrees)
 AZIMUTH_SECTORS = 8
+LINE_BIN_DEG = 5.0  # great circles through v closer than this in azimuth count as one line
 
 _CANDIDATE_SEGMENTS = 48  # the longest gated segments whose pairwise intersections are tried
 _SCORE_TOLERANCE_DEG = 1.5
 _INLIER_DEG = 1.0
+LONG_SEGMENT_DEG = 12.0  # segments at least this long (angle) count in the support share
 
 
 @dataclass(frozen=True)
@@ -82,7 +86,11 @@ class Refinement:
     RMS angle to the vertical vanishing point (NaN if none); ``reason``: "refined" or why v0
     was kept; ``confidence`` in [0, 1]: the strength of the line evidence (inlier length,
     coverage, residual), reported for a rejected candidate too; ``correction_deg``: the angle
-    between the candidate and v0 (NaN if none was found).
+    between the candidate and v0 (NaN if none was found); ``support_share``: the share of the
+    long gated segments (>= ``LONG_SEGMENT_DEG``, within the gate of v0) that are inliers;
+    ``lines``: the distinct great circles among the inliers (occupied ``LINE_BIN_DEG`` bins of
+    their azimuth about the vertical, modulo 180 degrees), so that one long line split into
+    many segments (a floor-tile seam through the nadir, say) counts once.
     """
 
     vector: np.ndarray
@@ -93,6 +101,8 @@ class Refinement:
     reason: str
     confidence: float
     correction_deg: float = math.nan
+    support_share: float = 0.0
+    lines: int = 0
 
 
 # --------------------------------------------------------------------------------------------
@@ -241,25 +251,45 @@ def azimuth_sectors(
     return np.bincount(index[has_azimuth], w[has_azimuth], minlength=sectors)
 
 
-def line_confidence(inlier_length_rad: float, coverage: int, residual_deg: float) -> float:
+def distinct_lines(midpoints: np.ndarray, v: np.ndarray, bin_deg: float = LINE_BIN_DEG) -> int:
+    """How many distinct great circles through ``v`` hold the directions ``midpoints`` (N, 3):
+    the occupied ``bin_deg`` bins of their azimuth about ``v`` modulo 180 degrees (a great
+    circle through v has one azimuth, its two halves 180 degrees apart)."""
+    v = rc.as_unit_vector(v)
+    e1 = np.cross(v, [1.0, 0.0, 0.0] if abs(v[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(v, e1)
+    x, y = midpoints @ e1, midpoints @ e2
+    has_azimuth = np.hypot(x, y) > math.sin(math.radians(1.0))
+    azimuth = np.degrees(np.arctan2(y[has_azimuth], x[has_azimuth])) % 180.0
+    return len(np.unique(np.floor(azimuth / bin_deg).astype(int)))
+
+
+def line_confidence(
+    inlier_length_rad: float, coverage: int, residual_deg: float, support_share: float, lines: int
+) -> float:
     """Strength in [0, 1] of vertical line evidence: saturating in the inliers' total angular
-    length (0.63 at 2 radians), rising with the covered azimuth sectors (full at 6 of 8) and
-    falling with the RMS residual (0.5 at 0.5 degrees)."""
+    length (0.63 at 10 radians), rising with the covered azimuth sectors (full at 6 of 8),
+    the distinct lines (full at 20) and the support share (full at 0.5), falling with the RMS
+    residual (0.5 at 0.5 degrees)."""
     if not math.isfinite(residual_deg):
         return 0.0
-    length = 1.0 - math.exp(-inlier_length_rad / 2.0)
-    spread = min(1.0, max(0, coverage - 1) / 5.0)
+    length = 1.0 - math.exp(-inlier_length_rad / 10.0)
+    spread = min(1.0, max(0, coverage - 1) / 5.0) * min(1.0, lines / 20.0)
+    share = min(1.0, support_share / 0.5)
     fit = 1.0 / (1.0 + (residual_deg / 0.5) ** 2)
-    return float(np.clip(length * spread * fit, 0.0, 1.0))
+    return float(np.clip(length * spread * share * fit, 0.0, 1.0))
 
 
 def refine_upright(
     image: np.ndarray,
     v0: np.ndarray | list[float] | tuple[float, ...],
     max_deviation_deg: float = 30.0,
-    min_inliers: int = 12,
-    min_inlier_length_deg: float = 60.0,
+    min_inliers: int = 20,
+    min_inlier_length_deg: float = 90.0,
     min_sectors: int = 3,
+    min_support_share: float = 0.35,
+    min_lines: int = 12,
     segments: LineSegments | None = None,
 ) -> Refinement:
     """Sharpen the learned up vector ``v0`` with the panorama's vertical vanishing point.
@@ -268,7 +298,11 @@ def refine_upright(
     ``v0``: the prior up vector (any length; its sign decides up against down). The vertical
     is searched within ``max_deviation_deg`` of v0 and accepted with at least ``min_inliers``
     inlier segments (within 1 degree of it) of total angular length ``min_inlier_length_deg``
-    covering at least ``min_sectors`` of 8 azimuth sectors around it; otherwise v0 is kept
+    covering at least ``min_sectors`` of 8 azimuth sectors around it on at least ``min_lines``
+    distinct great circles (``distinct_lines``), and only if at least
+    ``min_support_share`` of the long segments within the gate of v0 are inliers (accidental
+    intersections of unrelated segments have little support among long segments, a true
+    vanishing point has a large share; see ``Refinement.support_share``); otherwise v0 is kept
     (normalised), ``refined`` is False and ``reason`` says why. The result always has a
     positive dot product with v0 and, when refined, lies within ``max_deviation_deg`` of it.
     ``segments`` may pass ``detect_segments(image)`` computed before.
@@ -291,6 +325,8 @@ def refine_upright(
             reason,
             float(evidence.get("confidence", 0.0)),
             float(evidence.get("correction", math.nan)),
+            float(evidence.get("share", 0.0)),
+            int(evidence.get("lines", 0)),
         )
 
     if len(normals) < max(3, min_inliers):
@@ -307,13 +343,18 @@ def refine_upright(
         float(np.sqrt(np.sum(weights[inlier] * r[inlier] ** 2) / length)) if count else math.nan
     )
     coverage = int(np.count_nonzero(azimuth_sectors(mids[inlier], v, weights[inlier]) > 0))
+    long = weights >= math.radians(LONG_SEGMENT_DEG)
+    share = float(np.count_nonzero(inlier & long) / max(1, np.count_nonzero(long)))
+    lines = distinct_lines(mids[inlier], v)
     correction = float(rc.angular_error_deg(v, v0))
     evidence = {
         "inliers": count,
         "coverage": coverage,
         "residual": residual,
-        "confidence": line_confidence(length, coverage, residual),
+        "confidence": line_confidence(length, coverage, residual, share, lines),
         "correction": correction,
+        "share": share,
+        "lines": lines,
     }
     if count < min_inliers or math.degrees(length) < min_inlier_length_deg:
         return fallback(
@@ -322,6 +363,12 @@ def refine_upright(
         )
     if coverage < min_sectors:
         return fallback(f"vertical lines cover {coverage} of 8 azimuth sectors", **evidence)
+    if lines < min_lines:
+        return fallback(f"inliers lie on only {lines} distinct great circles", **evidence)
+    if share < min_support_share:
+        return fallback(
+            f"vertical lines are {share:.0%} of the long segments near the prior", **evidence
+        )
     if correction > max_deviation_deg:
         return fallback(f"vertical {correction:.1f} degrees from the prior", **evidence)
     return Refinement(
@@ -333,6 +380,8 @@ def refine_upright(
         "refined",
         evidence["confidence"],
         correction,
+        share,
+        lines,
     )
 
 
@@ -393,6 +442,7 @@ __all__ = [
     "Refinement",
     "azimuth_sectors",
     "detect_segments",
+    "distinct_lines",
     "line_confidence",
     "manhattan_yaw",
     "refine_upright",

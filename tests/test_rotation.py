@@ -429,8 +429,8 @@ def test_perspective_pixel_to_direction_frame():
     up = rc.perspective_pixel_to_direction(50, 0, rotation, 90.0, w, h)
     assert np.dot(up - centre, rotation @ [0.0, 0.0, 1.0]) > 0.5  # row 0 is the view's up
     # a straight image line is a great circle: all its directions share one plane
-    d = rc.perspective_pixel_to_direction(np.linspace(0, 100, 9), np.linspace(3, 55, 9), rotation,
-                                          90.0, w, h)  # fmt: skip
+    u, r = np.linspace(0, 100, 9), np.linspace(3, 55, 9)
+    d = rc.perspective_pixel_to_direction(u, r, rotation, 90.0, w, h)
     normal = np.cross(d[0], d[-1])
     assert np.abs(d @ normal).max() < 1e-12
     with pytest.raises(ValueError, match="fov"):
@@ -445,7 +445,8 @@ def test_perspective_view_samples_the_panorama():
     rotations = [rc.align_rotation(rc.pitch_roll_to_vector(-60, 150)), rc.align_rotation([1, 0, 0])]
     for rotation in (np.eye(3), *rotations):
         view = rc.perspective_view(image, rotation, 100.0, (40, 48))
-        want = (rc.perspective_pixel_to_direction(*np.meshgrid(np.arange(48), np.arange(40)),
-                                                  rotation, 100.0, 48, 40) + 1.0) * 100.0  # fmt: skip
+        cols, rows = np.meshgrid(np.arange(48), np.arange(40))
+        d_view = rc.perspective_pixel_to_direction(cols, rows, rotation, 100.0, 48, 40)
+        want = (d_view + 1.0) * 100.0
         assert view.shape == (40, 48, 3) and view.dtype == np.float32
         assert np.abs(view - want).max() < 2.0  # bilinear over ~1.4 degree pixels

@@ -192,3 +192,9 @@ def test_cli_writes_png_exr_json_per_scene(tmp_path, capsys):
 def test_cli_rejects_a_non_equirectangular_size(tmp_path):
     with pytest.raises(SystemExit):
         main(["synth", "--out", str(tmp_path), "--size", "100x100"])
+
+
+def test_scene_without_lights_renders():
+    """Seed 1020 has no lamps but glossy floors: the lamp colour must stay a 3-vector."""
+    scene = generate(1020, height=64, kind="indoor")
+    assert scene.rgb.shape == (64, 128, 3) and np.isfinite(scene.depth).all()

@@ -289,7 +289,9 @@ def shade(scene: Scene, hits: Hits, rng: np.random.Generator) -> np.ndarray:
     zeros = np.zeros(hits.s.shape, F32)
     e_lamp, e_sky, e_sun, spec_lamp, spec_sky = zeros, zeros.copy(), zeros.copy(), None, None
     e_lamp = zeros.copy()
-    lamp_color = np.mean([light.intensity for light in scene.lights], axis=0) if scene.lights else 1
+    lamp_color = (
+        np.mean([light.intensity for light in scene.lights], axis=0) if scene.lights else np.ones(3)
+    )
     lamp_color = np.asarray(lamp_color, F32) / max(float(np.mean(lamp_color)), 1e-6)
     for light in scene.lights:
         lx, ly, lz = (F32(light.position[k]) - p[k] for k in range(3))

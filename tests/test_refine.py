@@ -1,0 +1,233 @@
+"""Vanishing-point refinement of the up vector (``service.refine``) on synthetic panoramas."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from service import rotation as rc
+from service import synthetic
+from service.refine import (
+    azimuth_sectors,
+    detect_segments,
+    distinct_lines,
+    manhattan_yaw,
+    refine_upright,
+)
+
+# seed -> true up vector of the tilted room (seeds 0..3: box, box, L-shaped, box)
+TILTS = {
+    0: rc.pitch_roll_to_vector(18.0, -25.0),
+    1: rc.pitch_roll_to_vector(-30.0, 10.0),
+    2: rc.pitch_roll_to_vector(5.0, 33.0),
+    3: rc.pitch_roll_to_vector(-12.0, -8.0),
+}
+
+
+@functools.cache
+def scene(seed: int, kind: str = "indoor") -> synthetic.SyntheticScene:
+    return synthetic.generate(seed, 512, kind=kind)
+
+
+def tilted(image: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``image`` (upright) as if its up vector were ``v``."""
+    return rc.rotate(image, rc.align_rotation(v).T)
+
+
+@functools.cache
+def tilted_room(seed: int) -> np.ndarray:
+    return tilted(scene(seed).rgb, TILTS[seed])
+
+
+def perturb(v: np.ndarray, angle_deg: float, towards: float = 0.7) -> np.ndarray:
+    """``v`` turned by ``angle_deg`` about an axis ⟂ v picked by ``towards`` (radians)."""
+    e1 = np.cross(v, [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    axis = math.cos(towards) * e1 + math.sin(towards) * np.cross(v, e1)
+    return rc.axis_angle_matrix(axis, math.radians(angle_deg)) @ v
+
+
+def wall_yaw(seed: int) -> float:
+    """Longitude in [-45, 45) of the first wall's direction in the upright panorama."""
+    room = np.asarray(scene(seed).params["room"])
+    edge = room[1] - room[0]
+    return (-math.degrees(math.atan2(edge[1], edge[0])) + 45.0) % 90.0 - 45.0
+
+
+def yaw_difference(a: float, b: float) -> float:
+    return abs((a - b + 45.0) % 90.0 - 45.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_refines_tilted_rooms(seed):
+    v = TILTS[seed]
+    v0 = perturb(v, 10.0, towards=seed)
+    result = refine_upright(tilted_room(seed), v0)
+    error = rc.angular_error_deg(result.vector, v)
+    assert result.refined and result.reason == "refined"
+    assert error < 0.5, error
+    assert error < rc.angular_error_deg(v0, v) / 20.0  # far better than the prior
+    assert np.linalg.norm(result.vector) == pytest.approx(1.0)
+    assert result.inliers >= 20 and result.azimuth_coverage >= 3 and result.lines >= 12
+    assert result.residual_deg < 0.5
+    assert 0.3 < result.confidence <= 1.0
+    assert result.correction_deg == pytest.approx(rc.angular_error_deg(result.vector, v0))
+
+
+def test_precomputed_segments_give_the_same_result():
+    image = tilted_room(3)
+    v0 = perturb(TILTS[3], 12.0)
+    segments = detect_segments(image)
+    assert len(segments) > 100
+    a, b = refine_upright(image, v0), refine_upright(image, v0, segments=segments)
+    np.testing.assert_array_equal(a.vector, b.vector)
+    assert rc.angular_error_deg(a.vector, TILTS[3]) < 0.5
+
+
+def test_sign_follows_the_prior():
+    v = TILTS[0]
+    # the prior says up is (nearly) the true down: the vertical found is the same great-circle
+    # pencil, its sign is the prior's
+    v0 = perturb(-v, 10.0)
+    result = refine_upright(tilted_room(0), v0)
+    assert result.refined
+    assert rc.angular_error_deg(result.vector, -v) < 0.5
+    assert float(result.vector @ v0) > 0
+    # a wide gate and a prior 60 degrees off: whatever is found keeps the prior's hemisphere
+    v0 = perturb(v, 60.0, towards=2.0)
+    result = refine_upright(tilted_room(0), v0, max_deviation_deg=70.0)
+    assert float(result.vector @ v0) > 0
+    assert rc.angular_error_deg(result.vector, v0) <= 70.0
+
+
+def bare_outdoor(seed: int) -> np.ndarray:
+    """An outdoor scene with every object removed: textured ground (here tiles) and sky."""
+    described = synthetic.describe(seed, "outdoor")
+    return synthetic.render(dataclasses.replace(described, prisms=[], spheres=[]), 512).rgb
+
+
+def lineless_images() -> dict[str, np.ndarray]:
+    h = 256
+    rng = np.random.default_rng(0)
+    gradient = np.repeat(np.linspace(0, 255, 2 * h).astype(np.uint8)[None], h, axis=0)
+    clouds = cv2.GaussianBlur(rng.normal(128, 60, (h, 2 * h)), (0, 0), 6)
+    return {
+        "constant": np.full((h, 2 * h, 3), 90, np.uint8),
+        "gradient": np.dstack([gradient, gradient[:, ::-1], gradient]),
+        "noise": rng.integers(0, 256, (h, 2 * h, 3), dtype=np.uint8),
+        "clouds": np.clip(clouds, 0, 255).astype(np.uint8),
+        # a regular tile grid on the ground once "refined" 27 degrees off; must fall back
+        "tiled ground": tilted(bare_outdoor(3), TILTS[1]),
+    }
+
+
+@pytest.mark.parametrize("name", list(lineless_images()))
+def test_falls_back_without_lines(name):
+    image = lineless_images()[name]
+    v0 = np.array([0.2, -0.3, 2.0])  # not unit length: the fallback is v0 normalised
+    result = refine_upright(image, v0)
+    assert not result.refined
+    np.testing.assert_array_equal(result.vector, rc.as_unit_vector(v0))
+    assert result.reason and result.reason != "refined"
+    assert result.confidence < 0.3
+
+
+def test_outdoor_scene_with_buildings_is_refined():
+    # the generator's streets have buildings, poles and trees: real vertical lines
+    v = TILTS[2]
+    result = refine_upright(tilted(scene(0, "outdoor").rgb, v), perturb(v, 10.0))
+    assert result.refined
+    assert rc.angular_error_deg(result.vector, v) < 0.5
+
+
+def test_far_prior_is_not_refined_to_a_wrong_vertical():
+    v = TILTS[0]
+    image = tilted_room(0)
+    up_to_image = rc.align_rotation(v).T  # upright frame -> the tilted image's frame
+    for seed_yaw_offset in (45.0, 0.0):  # between two room axes, then towards one
+        lam = math.radians(wall_yaw(0) + seed_yaw_offset)
+        v0 = up_to_image @ rc.lonlat_to_direction(lam, math.radians(10.0))  # 80 degrees off
+        result = refine_upright(image, v0)
+        # the documented contract: v0 itself, or a vertical within the gate of v0
+        if result.refined:
+            assert rc.angular_error_deg(result.vector, v0) <= 30.0
+        else:
+            np.testing.assert_array_equal(result.vector, rc.as_unit_vector(v0))
+        if seed_yaw_offset == 45.0:  # no line family within 30 degrees: it must fall back
+            assert not result.refined
+
+
+def test_input_dtypes_and_sizes():
+    v = TILTS[1]
+    v0 = perturb(v, 8.0)
+    rgb = tilted_room(1)
+    variants = {
+        "uint16": rgb.astype(np.uint16) * 257,
+        "grey": cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY),
+        "float32": rgb.astype(np.float32) / 255.0,
+        "rgba": np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)]),
+        "2048x1024": cv2.resize(rgb, (2048, 1024), interpolation=cv2.INTER_LINEAR),
+        "512x256": cv2.resize(rgb, (512, 256), interpolation=cv2.INTER_AREA),
+    }
+    for name, image in variants.items():
+        result = refine_upright(image, v0)
+        assert result.refined, name
+        assert rc.angular_error_deg(result.vector, v) < 0.5, name
+    with pytest.raises(ValueError, match="equirectangular"):
+        refine_upright(rgb[:, :500], v0)
+    with pytest.raises(ValueError):
+        refine_upright(rgb, [0.0, 0.0, 0.0])
+
+
+def test_meridian_edges_give_great_circles_through_the_poles():
+    # black left half, white right half: the edges are the meridians lon = 0 and lon = 180,
+    # the great circle with normal +-y. It checks the views, LSD's pixel convention and the
+    # endpoint-to-direction mapping together.
+    image = np.zeros((256, 512), np.uint8)
+    image[:, 256:] = 255
+    segments = detect_segments(image)
+    assert len(segments) >= 4
+    long = segments.lengths > math.radians(5.0)
+    assert np.count_nonzero(long) >= 4
+    # every long segment lies on that great circle to within 0.05 degrees
+    off_circle = np.degrees(np.arccos(np.clip(np.abs(segments.normals[long][:, 1]), 0.0, 1.0)))
+    assert off_circle.max() < 0.05, off_circle.max()
+
+
+def test_azimuth_sectors_and_distinct_lines():
+    v = rc.as_unit_vector([0.2, 0.1, 1.0])
+    e1 = rc.as_unit_vector(np.cross(v, [1.0, 0.0, 0.0]))
+    e2 = np.cross(v, e1)
+    angles = np.radians([11.0, 13.0, 101.0, 191.0, 281.0, 152.0])
+    mids = np.cos(angles)[:, None] * e1 + np.sin(angles)[:, None] * e2
+    mids = (mids + 0.3 * v) / np.linalg.norm(mids + 0.3 * v, axis=1, keepdims=True)
+    sectors = azimuth_sectors(mids, v, np.arange(1.0, 7.0))
+    assert sectors.shape == (8,) and sectors.sum() == pytest.approx(21.0)
+    assert np.count_nonzero(sectors) == 5  # 11 and 13 degrees share a 45 degree sector
+    # 11 and 191 degrees are the two halves of one great circle, 13 is in its 5 degree bin
+    assert distinct_lines(mids, v) == 3
+    assert distinct_lines(np.array([v]), v) == 0  # the vanishing point itself has no azimuth
+
+
+def test_manhattan_yaw_faces_a_wall():
+    for seed in (0, 3):
+        want = wall_yaw(seed)
+        yaw = manhattan_yaw(scene(seed).rgb, [0.0, 0.0, 1.0])
+        assert yaw is not None and -45.0 <= yaw < 45.0
+        assert yaw_difference(yaw, want) < 0.5, (seed, yaw, want)
+    # on a tilted image with its refined vertical the yaw is that of the aligned panorama
+    v0 = perturb(TILTS[0], 10.0)
+    refined = refine_upright(tilted_room(0), v0)
+    yaw = manhattan_yaw(tilted_room(0), refined.vector)
+    assert yaw is not None and yaw_difference(yaw, wall_yaw(0)) < 0.5
+    # the rotation it documents puts a room axis at the image centre: the wall direction of
+    # the aligned image, turned by yaw_matrix(yaw), is (nearly) +-x or +-y
+    wall = rc.lonlat_to_direction(math.radians(wall_yaw(0)), 0.0)
+    turned = rc.yaw_matrix(math.radians(yaw)) @ wall
+    assert np.abs(turned).max() > math.cos(math.radians(0.5))
+    assert manhattan_yaw(lineless_images()["noise"], [0.0, 0.0, 1.0]) is None
