@@ -22,7 +22,7 @@ from service import __version__, errors, imageio, rotation
 from service.decode import DecodedImage, check_size, decode_upload
 from service.depth import DepthEstimator
 from service.metrics import Metrics
-from service.pipeline import run_pipeline
+from service.pipeline import UprightResult, estimate_upright, run_pipeline
 from service.pool import InferencePool
 from service.schemas import (
     EncodedImage,
@@ -35,7 +35,7 @@ from service.schemas import (
     UprightResponse,
 )
 from service.settings import Settings
-from service.upright import UprightEstimate, UprightEstimator, vector_summary
+from service.upright import UprightEstimator, vector_summary
 
 ERROR_RESPONSES = {
     status: {"model": ErrorResponse, "description": text}
@@ -105,16 +105,20 @@ async def read_upload(upload: UploadFile, settings: Settings) -> bytes:
 def upright_fields(
     decoded: DecodedImage,
     v: np.ndarray,
-    estimate: UprightEstimate | None,
+    result: UprightResult | None,
     timings: dict[str, float],
 ) -> dict:
     """The fields shared by /upright and /pipeline for an up vector (estimated or given)."""
+    estimate = result.estimate if result else None
+    refinement = result.refinement if result else None
     return {
         **vector_summary(v),
         "rotation": rotation.align_rotation(v).tolist(),
-        "confidence": estimate.confidence if estimate else None,
+        "confidence": result.confidence if result else None,
         "spread_deg": estimate.spread_deg if estimate else None,
         "flipped_suspect": estimate.flipped_suspect if estimate else False,
+        "refined": bool(refinement and refinement.refined),
+        "inliers": refinement.inliers if refinement else 0,
         "model": estimate.model if estimate else "caller",
         "input": InputInfo(
             width=decoded.width, height=decoded.height, format=decoded.format, notes=decoded.notes
@@ -234,6 +238,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         image: UploadFile = File(description="equirectangular panorama, 2:1"),
         model: ModelChoice = Query("vectorup"),
         augment: bool = Query(True, description="8-view test-time augmentation"),
+        refine: bool = Query(True, description="sharpen with vanishing points of line segments"),
         output: str = Query(
             "json", pattern="^(json|image)$", description="json, or the aligned image itself"
         ),
@@ -249,19 +254,20 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             start = time.perf_counter()
             decoded = decode_upload(data, resources.settings)
             timings["decode"] = (time.perf_counter() - start) * 1000
-            estimate = estimator.estimate(decoded.image, augment=augment)
-            timings["upright"] = estimate.inference_ms
-            resources.metrics.record_inference(model, estimate.inference_ms / 1000)
-            body = UprightResponse(**upright_fields(decoded, estimate.vector, estimate, timings))
+            result = estimate_upright(decoded.image, estimator, augment=augment, refine=refine)
+            timings["upright"] = result.estimate.inference_ms
+            timings["refine"] = result.refine_ms
+            resources.metrics.record_inference(model, result.estimate.inference_ms / 1000)
+            body = UprightResponse(**upright_fields(decoded, result.vector, result, timings))
             if output == "json":
                 return JSONResponse(body.model_dump())
-            aligned = rotation.rotate(decoded.image, rotation.align_rotation(estimate.vector))
+            aligned = rotation.rotate(decoded.image, rotation.align_rotation(result.vector))
             encoded = imageio.encode_image(aligned, ".jpg" if image_format == "jpeg" else ".png")
             return Response(
                 encoded,
                 media_type=MEDIA_TYPES[image_format],
                 headers={
-                    "X-Upright": ",".join(f"{x:.6f}" for x in estimate.vector),
+                    "X-Upright": ",".join(f"{x:.6f}" for x in result.vector),
                     "X-Tilt-Deg": f"{body.tilt_deg:.4f}",
                 },
             )
@@ -326,6 +332,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         upright: str | None = Query(None, description="the caller's up vector 'x,y,z' (an IMU)"),
         model: ModelChoice = Query("vectorup"),
         augment: bool = Query(True, description="8-view test-time augmentation"),
+        refine: bool = Query(True, description="sharpen with vanishing points of line segments"),
         output: str = Query("json", pattern="^(json|multipart)$"),
     ) -> Response:
         """Align, estimate depth, and de-rotate it: D = R^-1(f_d(R(I, f_u(I))), f_u(I))."""
@@ -346,9 +353,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 derotate=derotate,
                 upright=caller_vector,
                 augment=augment,
+                refine=refine,
             )
-            if result.estimate is not None:
-                resources.metrics.record_inference(model, result.estimate.inference_ms / 1000)
+            if result.upright is not None:
+                resources.metrics.record_inference(
+                    model, result.upright.estimate.inference_ms / 1000
+                )
             resources.metrics.record_inference("depth", result.timings_ms["depth"] / 1000)
             timings = {"decode": decode_ms, **result.timings_ms}
             ext = ".jpg" if image_format == "jpeg" else ".png"
@@ -356,7 +366,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             exr = imageio.encode_depth_exr(result.depth)
             inline = output == "json"
             body = PipelineResponse(
-                **upright_fields(decoded, result.vector, result.estimate, timings),
+                **upright_fields(decoded, result.vector, result.upright, timings),
                 applied=result.applied,
                 derotated=result.derotated,
                 threshold_deg=psi,

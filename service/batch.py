@@ -78,15 +78,22 @@ class LocalRunner:
 
     def run(self, args: argparse.Namespace, path: Path) -> Iterator[tuple[str, object]]:
         from service.decode import decode_upload
-        from service.pipeline import run_pipeline
+        from service.pipeline import estimate_upright, run_pipeline
 
         decoded = decode_upload(path.read_bytes(), self.settings)
         image = decoded.image
         if args.command == "upright":
-            estimate = self.upright.estimate(image, augment=not args.no_augment)
-            yield "json", _vector_json(estimate.vector, estimate.model, decoded.notes)
+            result = estimate_upright(image, self.upright, not args.no_augment, not args.no_refine)
+            yield (
+                "json",
+                {
+                    **_vector_json(result.vector, result.estimate.model, decoded.notes),
+                    "refined": bool(result.refinement and result.refinement.refined),
+                    "confidence": result.confidence,
+                },
+            )
             if args.aligned:
-                yield "aligned", rotation.rotate(image, rotation.align_rotation(estimate.vector))
+                yield "aligned", rotation.rotate(image, rotation.align_rotation(result.vector))
         elif args.command == "depth":
             yield "depth", self.depth.predict(image)
         else:
@@ -124,7 +131,11 @@ class RemoteRunner:
         self.client = UprightClient(args.url)
 
     def run(self, args: argparse.Namespace, path: Path) -> Iterator[tuple[str, object]]:
-        options = {"model": args.model, "augment": not args.no_augment}
+        options = {
+            "model": args.model,
+            "augment": not args.no_augment,
+            "refine": not args.no_refine,
+        }
         if args.command == "upright":
             result = self.client.upright(path, **options)
             yield "json", result.model_dump()
@@ -225,6 +236,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         p.add_argument("--url", default=None, help="use a running server instead of local models")
         p.add_argument("--model", choices=["vectorup", "anglesup"], default="vectorup")
         p.add_argument("--no-augment", action="store_true", help="no test-time augmentation")
+        p.add_argument("--no-refine", action="store_true", help="no vanishing-point refinement")
         if name == "upright":
             p.add_argument("--aligned", action="store_true", help="also write the aligned image")
         if name == "pipeline":

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from service import plots, poses, rotation
+from service import plots, poses, preprocess, rotation
+from service.pipeline import estimate_upright
 from service.progress import progress
 from service.upright import DEFAULT_MODELS_DIR, UprightEstimator
 
@@ -34,11 +35,13 @@ class Variant:
     label: str
     model: str
     augment: bool
+    refine: bool = False
 
 
 VARIANTS = {
     "vectorup": Variant("VectorUp", "upright", False),
     "vectorup-tta": Variant("VectorUp + TTA", "upright", True),
+    "vectorup-tta-refine": Variant("VectorUp + TTA + lines", "upright", True, True),
     "anglesup": Variant("AnglesUp", "upright-angles", False),
     "anglesup-tta": Variant("AnglesUp + TTA", "upright-angles", True),
 }
@@ -101,11 +104,16 @@ def evaluate(args: argparse.Namespace) -> dict:
             current = (i, poses.load_rgb_panorama(paths[i]))
         v = lattice[i, k]
         any_estimator = next(iter(estimators.values()))
-        model_input = poses.tilt(current[1], v, any_estimator.input_hw)
+        tilted = poses.tilt(current[1], v)
+        model_input = preprocess.resize_for_model(tilted, any_estimator.input_hw)
         truth.append(v)
         for variant in variants:
-            estimate = estimators[variant.model].estimate(model_input, augment=variant.augment)
-            errors[variant.label].append(rotation.angular_error_deg(estimate.vector, v))
+            estimator = estimators[variant.model]
+            if variant.refine:  # the lines are found in the full-size tilted image
+                vector = estimate_upright(tilted, estimator, variant.augment, refine=True).vector
+            else:
+                vector = estimator.estimate(model_input, augment=variant.augment).vector
+            errors[variant.label].append(rotation.angular_error_deg(vector, v))
     truth_arr = np.array(truth)
     results = {label: summarise(np.array(e), truth_arr) for label, e in errors.items()}
     write_figures(Path(args.out), results, errors)
@@ -180,7 +188,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--variants",
         nargs="+",
         choices=sorted(VARIANTS),
-        default=["vectorup", "vectorup-tta", "anglesup", "anglesup-tta"],
+        default=["vectorup", "vectorup-tta", "vectorup-tta-refine", "anglesup", "anglesup-tta"],
     )
     p.add_argument("--models", default=str(DEFAULT_MODELS_DIR))
     p.add_argument("--threads", type=int, default=0)

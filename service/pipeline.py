@@ -15,7 +15,40 @@ import numpy as np
 
 from service import rotation
 from service.depth import DepthEstimator, resample_depth
+from service.refine import Refinement, refine_upright
 from service.upright import UprightEstimate, UprightEstimator
+
+
+@dataclass(frozen=True)
+class UprightResult:
+    """The learned estimate, its optional line-based refinement, and the vector to use.
+
+    ``confidence`` combines both sources: 1 - (1 - model)(1 - lines) when the lines refined
+    the vector, the model's alone otherwise (None without augmentation).
+    """
+
+    vector: np.ndarray
+    estimate: UprightEstimate
+    refinement: Refinement | None
+    confidence: float | None
+    refine_ms: float
+
+
+def estimate_upright(
+    image: np.ndarray, model: UprightEstimator, augment: bool = True, refine: bool = True
+) -> UprightResult:
+    """f_u(I): the CNN's up vector (with TTA), sharpened by vanishing points when ``refine``."""
+    estimate = model.estimate(image, augment=augment)
+    if not refine:
+        return UprightResult(estimate.vector, estimate, None, estimate.confidence, 0.0)
+    start = time.perf_counter()
+    refinement = refine_upright(image, estimate.vector)
+    refine_ms = (time.perf_counter() - start) * 1000.0
+    confidence = estimate.confidence
+    if refinement.refined:
+        model_part = 0.0 if confidence is None else confidence
+        confidence = 1.0 - (1.0 - model_part) * (1.0 - refinement.confidence)
+    return UprightResult(refinement.vector, estimate, refinement, confidence, refine_ms)
 
 
 @dataclass
@@ -32,7 +65,7 @@ class PipelineResult:
     tilt_deg: float
     applied: bool
     derotated: bool
-    estimate: UprightEstimate | None
+    upright: UprightResult | None
     aligned_image: np.ndarray
     aligned_depth: np.ndarray
     depth: np.ndarray
@@ -47,16 +80,18 @@ def run_pipeline(
     derotate: bool = True,
     upright: np.ndarray | None = None,
     augment: bool = True,
+    refine: bool = True,
 ) -> PipelineResult:
     """Run the pipeline on an H x 2H panorama; ``upright`` (a caller's vector) skips f_u."""
     timings: dict[str, float] = {}
-    estimate = None
+    result = None
     if upright is None:
         if upright_model is None:
             raise ValueError("an upright model or a caller's upright vector is needed")
-        estimate = upright_model.estimate(image, augment=augment)
-        v = estimate.vector
-        timings["upright"] = estimate.inference_ms
+        result = estimate_upright(image, upright_model, augment, refine)
+        v = result.vector
+        timings["upright"] = result.estimate.inference_ms
+        timings["refine"] = result.refine_ms
     else:
         v = rotation.as_unit_vector(upright)
     tilt = rotation.tilt_deg(v)
@@ -80,7 +115,7 @@ def run_pipeline(
         tilt_deg=tilt,
         applied=applied,
         derotated=applied and derotate,
-        estimate=estimate,
+        upright=result,
         aligned_image=aligned,
         aligned_depth=aligned_depth,
         depth=depth,

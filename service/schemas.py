@@ -37,11 +37,13 @@ class UprightResponse(BaseModel):
     roll_deg: float
     rotation: list[list[float]] = Field(description="Q(v), 3x3: aligned(d) = input(Q^T d)")
     confidence: float | None = Field(
-        description="0..1 from the spread of the augmented views; null without augmentation "
-        "or when the caller gave the vector"
+        description="0..1: the augmented views' agreement, combined with the line evidence "
+        "when refined; null without augmentation or when the caller gave the vector"
     )
     spread_deg: float | None = Field(description="median angle of the views to the estimate")
     flipped_suspect: bool = Field(description="some views point down instead of up")
+    refined: bool = Field(description="vanishing points of line segments refined the vector")
+    inliers: int = Field(description="line segments supporting the refined vertical")
     model: str = Field(description="vectorup, anglesup, or caller (the vector was given)")
     input: InputInfo
     timings_ms: dict[str, float]

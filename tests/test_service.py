@@ -49,6 +49,11 @@ def test_upright_recovers_a_known_tilt(client, room, pitch_roll):
     v = rc.pitch_roll_to_vector(*pitch_roll)
     result = client.upright(tilted_jpeg(room, v))
     assert rc.angular_error_deg(np.array(result.upright), v) < 10
+    # a Manhattan room: the vanishing points sharpen the CNN's estimate below a degree
+    assert result.refined and result.inliers >= 20
+    assert rc.angular_error_deg(np.array(result.upright), v) < 1.0
+    coarse = client.upright(tilted_jpeg(room, v), refine=False)
+    assert not coarse.refined and coarse.inliers == 0
     assert np.linalg.norm(result.upright) == pytest.approx(1.0, abs=1e-6)
     q = np.array(result.rotation)
     np.testing.assert_allclose(q @ np.array(result.upright), [0, 0, 1], atol=1e-6)
