@@ -13,9 +13,10 @@ services:
       UPRIGHT360_MAX_UPLOAD_BYTES: "50000000"
       UPRIGHT360_MAX_WIDTH: "12000"
       UPRIGHT360_MAX_HEIGHT: "6000"
-      UPRIGHT360_ORT_THREADS: "2"
-      UPRIGHT360_INFERENCE_WORKERS: "2"
-      UPRIGHT360_MAX_QUEUE: "8"
+      UPRIGHT360_UPRIGHT_THREADS: "2"
+      UPRIGHT360_DEPTH_THREADS: "1"
+      UPRIGHT360_INFERENCE_WORKERS: "3"
+      UPRIGHT360_MAX_QUEUE: "16"
     healthcheck:
       test: ["CMD", "python", "-c", "import sys, httpx; sys.exit(httpx.get('http://127.0.0.1:8000/readyz', timeout=4).status_code != 200)"]
       interval: 15s

@@ -3,7 +3,8 @@
     python docs/make_readme_figure.py [--image PATH] [--pitch 25 --roll -15]
 
 The tilted input is I_v(d) = I(Q(v) d); the aligned version is rotate(I_v, Q(v_hat)) with v_hat
-the up vector given by ``--estimate`` (``known``: the true v; ``model``: the shipped VectorUp).
+the up vector given by ``--estimate`` (``known``: the true v; ``model``: the shipped VectorUp
+with TTA and the vanishing-point refinement, as the service runs it).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ def main() -> None:
     parser.add_argument("--image", default=str(DEFAULT_IMAGE))
     parser.add_argument("--pitch", type=float, default=25.0)
     parser.add_argument("--roll", type=float, default=-15.0)
-    parser.add_argument("--estimate", choices=["known", "model"], default="known")
+    parser.add_argument("--estimate", choices=["known", "model"], default="model")
     parser.add_argument("--out", default=str(Path(__file__).with_name("tilted_aligned.jpg")))
     args = parser.parse_args()
 
@@ -43,9 +44,10 @@ def main() -> None:
     v = rc.pitch_roll_to_vector(args.pitch, args.roll)
     tilted = rc.rotate(image, rc.align_rotation(v).T)
     if args.estimate == "model":
+        from service.pipeline import estimate_upright
         from service.upright import UprightEstimator
 
-        v_hat = UprightEstimator.from_models_dir().estimate(tilted).vector
+        v_hat = estimate_upright(tilted, UprightEstimator.from_models_dir()).vector
     else:
         v_hat = v
     aligned = rc.rotate(tilted, rc.align_rotation(v_hat))

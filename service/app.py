@@ -66,14 +66,14 @@ def load_resources(settings: Settings) -> Resources:
     try:
         estimators = {
             "vectorup": UprightEstimator.from_models_dir(
-                settings.models_dir, settings.upright_model, settings.ort_threads
+                settings.models_dir, settings.upright_model, settings.upright_threads
             ),
             "anglesup": UprightEstimator.from_models_dir(
-                settings.models_dir, settings.angles_model, settings.ort_threads
+                settings.models_dir, settings.angles_model, settings.upright_threads
             ),
         }
         depth = DepthEstimator.from_models_dir(
-            settings.models_dir, settings.depth_model, settings.ort_threads
+            settings.models_dir, settings.depth_model, settings.depth_threads
         )
     except ValueError as exc:
         raise RuntimeError(f"upright360 cannot start: {exc}") from exc

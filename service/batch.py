@@ -105,8 +105,9 @@ class LocalRunner:
                 not args.no_derotate,
                 _parse_upright(args.upright),
                 not args.no_augment,
+                not args.no_refine,
             )
-            model = result.estimate.model if result.estimate else "caller"
+            model = result.upright.estimate.model if result.upright else "caller"
             yield (
                 "json",
                 {

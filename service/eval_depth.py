@@ -4,6 +4,8 @@ Held-out synthetic RGB-D scenes (seeds from ``--first-seed``, disjoint from trai
 RGB-D panoramas from ``--data DIR`` (``NAME.png|jpg`` with ``NAME.exr``, depth channel ``Y``),
 are rotated with pitch uniform in [-90, 90] and roll uniform in [-180, 180] degrees, as in the
 paper. Depth is compared after median scaling, invalid pixels masked, capped at ``--max-depth``.
+The row "true up vector" runs the pipeline with the exact vector: the cost of rotating the
+image and de-rotating the depth alone, without any upright error.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from service.upright import DEFAULT_MODELS_DIR, UprightEstimator
 
 ROWS = (
     ("depth model", "rotated", None, None),
+    ("depth model + true up vector", "rotated", "truth", 0.0),
     ("depth model + VectorUp", "rotated", "vectorup", 0.0),
     ("depth model + AnglesUp", "rotated", "anglesup", 0.0),
     ("depth model", "original", None, None),
@@ -78,6 +81,8 @@ def evaluate(args: argparse.Namespace) -> dict:
             image, truth = inputs[orientation]
             if model is None:
                 pred = depth.predict(image)
+            elif model == "truth":  # what rotating and de-rotating alone cost
+                pred = run_pipeline(image, None, depth, threshold_deg=psi, upright=v).depth
             else:
                 pred = run_pipeline(image, upright[model], depth, threshold_deg=psi).depth
             per_row[k].append(image_metrics(pred, truth, args.max_depth))

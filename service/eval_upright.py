@@ -159,13 +159,13 @@ def write_figures(out: Path, results: dict, errors: dict) -> None:
 def format_table(results: dict) -> str:
     """The results as a fixed-width table, one row per variant."""
     head = (
-        f"{'variant':<16} {'n':>5} {'<1':>6} {'<2':>6} {'<5':>6} {'<12':>6} "
+        f"{'variant':<24} {'n':>5} {'<1':>6} {'<2':>6} {'<5':>6} {'<12':>6} "
         f"{'mean':>7} {'median':>7} {'inv':>6} {'maxcell':>8}"
     )
     lines = [head]
     for label, r in results.items():
         lines.append(
-            f"{label:<16} {r['count']:>5} {100 * r['under_1']:>5.1f}% {100 * r['under_2']:>5.1f}% "
+            f"{label:<24} {r['count']:>5} {100 * r['under_1']:>5.1f}% {100 * r['under_2']:>5.1f}% "
             f"{100 * r['under_5']:>5.1f}% {100 * r['under_12']:>5.1f}% {r['mean_deg']:>7.2f} "
             f"{r['median_deg']:>7.2f} {100 * r['inverted']:>5.1f}% "
             f"{r['max_cell_median_deg'] or float('nan'):>8.2f}"

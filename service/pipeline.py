@@ -9,14 +9,18 @@ de-rotated with the core's depth-safe resampling in a single resampling step.
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from service import rotation
 from service.depth import DepthEstimator, resample_depth
-from service.refine import Refinement, refine_upright
+from service.refine import Refinement, detect_segments, refine_upright
 from service.upright import UprightEstimate, UprightEstimator
+
+_line_pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="upright360-lines")
 
 
 @dataclass(frozen=True)
@@ -37,12 +41,18 @@ class UprightResult:
 def estimate_upright(
     image: np.ndarray, model: UprightEstimator, augment: bool = True, refine: bool = True
 ) -> UprightResult:
-    """f_u(I): the CNN's up vector (with TTA), sharpened by vanishing points when ``refine``."""
-    estimate = model.estimate(image, augment=augment)
+    """f_u(I): the CNN's up vector (with TTA), sharpened by vanishing points when ``refine``.
+
+    The line segments do not depend on the CNN's answer, so they are detected on another
+    thread while the CNN runs; ``refine_ms`` is the time spent after the CNN returned.
+    """
     if not refine:
+        estimate = model.estimate(image, augment=augment)
         return UprightResult(estimate.vector, estimate, None, estimate.confidence, 0.0)
+    segments = _line_pool.submit(detect_segments, image)
+    estimate = model.estimate(image, augment=augment)
     start = time.perf_counter()
-    refinement = refine_upright(image, estimate.vector)
+    refinement = refine_upright(image, estimate.vector, segments=segments.result())
     refine_ms = (time.perf_counter() - start) * 1000.0
     confidence = estimate.confidence
     if refinement.refined:
@@ -57,8 +67,9 @@ class PipelineResult:
 
     ``vector``: up vector of the input (unit); ``applied``: whether the image was rotated;
     ``aligned_image``: the gravity-aligned input (the input itself when not applied);
-    ``aligned_depth``: depth of the aligned image (metres, input size); ``depth``: depth
-    aligned with the input (de-rotated), or the aligned depth when ``derotate`` is off.
+    ``model_depth``: the depth model's output for it (metres, model size); ``aligned_depth``:
+    depth of the aligned image at the input's size; ``depth``: depth aligned with the input
+    (de-rotated), or the aligned depth when ``derotate`` is off.
     """
 
     vector: np.ndarray
@@ -67,9 +78,16 @@ class PipelineResult:
     derotated: bool
     upright: UprightResult | None
     aligned_image: np.ndarray
-    aligned_depth: np.ndarray
+    model_depth: np.ndarray
     depth: np.ndarray
     timings_ms: dict[str, float] = field(default_factory=dict)
+
+    @cached_property
+    def aligned_depth(self) -> np.ndarray:
+        """Depth of the aligned image at the input's size (computed on first use)."""
+        if not self.derotated:
+            return self.depth
+        return resample_depth(self.model_depth, np.eye(3), self.depth.shape)
 
 
 def run_pipeline(
@@ -105,19 +123,18 @@ def run_pipeline(
     timings["depth"] = depth_model.last_inference_ms
 
     start = time.perf_counter()
-    hw = image.shape[:2]
-    aligned_depth = resample_depth(small, np.eye(3), hw)
     # D(d) = D_aligned(Q d) = rotate(D_aligned, Q^T): one depth-safe resampling from model size
-    depth = resample_depth(small, q.T, hw) if applied and derotate else aligned_depth
+    derotated = applied and derotate
+    depth = resample_depth(small, q.T if derotated else np.eye(3), image.shape[:2])
     timings["derotate"] = (time.perf_counter() - start) * 1000.0
     return PipelineResult(
         vector=v,
         tilt_deg=tilt,
         applied=applied,
-        derotated=applied and derotate,
+        derotated=derotated,
         upright=result,
         aligned_image=aligned,
-        aligned_depth=aligned_depth,
+        model_depth=small,
         depth=depth,
         timings_ms=timings,
     )

@@ -25,8 +25,15 @@ class Settings(BaseSettings):
     max_upload_bytes: int = Field(50_000_000, description="larger uploads get 413")
     max_width: int = Field(12000, description="wider images get 413 (read from the header)")
     max_height: int = Field(6000, description="taller images get 413 (read from the header)")
-    ort_threads: int = Field(0, description="ONNX Runtime intra-op threads (0: all cores)")
-    inference_workers: int = Field(2, description="requests computed at the same time")
-    max_queue: int = Field(8, description="requests waiting beyond the workers before 503")
+    upright_threads: int = Field(
+        2, description="ONNX Runtime intra-op threads of the upright sessions (0: all cores)"
+    )
+    depth_threads: int = Field(
+        1,
+        description="ONNX Runtime intra-op threads of the depth session (0: all cores); "
+        "with one, concurrent requests use the other core",
+    )
+    inference_workers: int = Field(3, description="requests computed at the same time")
+    max_queue: int = Field(16, description="requests waiting beyond the workers before 503")
     retry_after_s: int = Field(2, description="Retry-After of a 503 when the queue is full")
     default_threshold_deg: float = Field(14.0, description="psi: no rotation below this tilt")

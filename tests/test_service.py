@@ -74,8 +74,10 @@ def test_aligned_image_output(client, room):
 
 
 def test_anglesup_and_no_augmentation(client, room):
-    result = client.upright(tilted_jpeg(room, rc.UP), model="anglesup", augment=False)
-    assert result.model == "anglesup" and result.confidence is None
+    plain = client.upright(tilted_jpeg(room, rc.UP), model="anglesup", augment=False, refine=False)
+    assert plain.model == "anglesup" and plain.confidence is None and not plain.refined
+    lines = client.upright(tilted_jpeg(room, rc.UP), model="anglesup", augment=False)
+    assert lines.refined == (lines.confidence is not None)
 
 
 @pytest.mark.parametrize(
