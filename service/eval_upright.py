@@ -47,11 +47,34 @@ VARIANTS = {
 }
 
 
-def summarise(errors: np.ndarray, vectors: np.ndarray) -> dict:
-    """The paper's statistics of angular errors (degrees) at ground-truth up vectors."""
+def summarise(
+    errors: np.ndarray,
+    vectors: np.ndarray,
+    kinds: np.ndarray | None = None,
+    model_errors: np.ndarray | None = None,
+) -> dict:
+    """The paper's statistics of angular errors (degrees) at ground-truth up vectors.
+
+    With ``kinds`` (one per sample) also ``by_kind`` shares and medians; with
+    ``model_errors`` (the CNN's own errors, for a refined variant) the share of samples that
+    the refinement made worse by more than 2 degrees.
+    """
     pitch_roll = np.array([rotation.vector_to_pitch_roll(v) for v in vectors])
     grid = cell_medians(errors, pitch_roll)
+    extra: dict = {}
+    if kinds is not None:
+        extra["by_kind"] = {
+            kind: {
+                "count": int(np.sum(kinds == kind)),
+                "under_5": float(np.mean(errors[kinds == kind] < 5)),
+                "median_deg": float(np.median(errors[kinds == kind])),
+            }
+            for kind in sorted(set(kinds.tolist()))
+        }
+    if model_errors is not None:
+        extra["worse_by_2deg"] = float(np.mean(errors > model_errors + 2.0))
     return {
+        **extra,
         "count": int(errors.size),
         **{f"under_{t}": float(np.mean(errors < t)) for t in (1, 2, 5, 12)},
         "mean_deg": float(errors.mean()),
@@ -75,14 +98,16 @@ def cell_medians(errors: np.ndarray, pitch_roll: np.ndarray) -> np.ndarray:
     return grid
 
 
-def image_paths(folder: Path, split: str) -> list[Path]:
-    """Images of ``folder``; with ``split`` validation/train, the SOURCES.tsv split of it."""
+def image_paths(folder: Path, split: str) -> list[tuple[Path, str]]:
+    """(image, kind) of ``folder``; with ``split`` validation/train, the SOURCES.tsv split of
+    it with its indoor/outdoor kinds (kind "all" otherwise)."""
     if split == "all":
-        return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        return [(p, "all") for p in files]
     from service.datasets import real_panoramas, split_real
 
     train, val = split_real(real_panoramas(folder))
-    return [p.path for p in (val if split == "validation" else train)]
+    return [(p.path, p.kind) for p in (val if split == "validation" else train)]
 
 
 def evaluate(args: argparse.Namespace) -> dict:
@@ -96,26 +121,41 @@ def evaluate(args: argparse.Namespace) -> dict:
         for v in variants
     }
     lattice = poses.dealt_poses(args.poses, len(paths), args.seed)
-    truth, errors = [], {v.label: [] for v in variants}
+    truth, kinds = [], []
+    errors = {v.label: [] for v in variants}
+    model_errors = {v.label: [] for v in variants if v.refine}
     jobs = [(i, k) for i in range(len(paths)) for k in range(args.poses)]
     current: tuple[int, np.ndarray] | None = None
     for i, k in progress(jobs, label="eval-upright"):
         if current is None or current[0] != i:
-            current = (i, poses.load_rgb_panorama(paths[i]))
+            current = (i, poses.load_rgb_panorama(paths[i][0]))
         v = lattice[i, k]
         any_estimator = next(iter(estimators.values()))
         tilted = poses.tilt(current[1], v)
         model_input = preprocess.resize_for_model(tilted, any_estimator.input_hw)
         truth.append(v)
+        kinds.append(paths[i][1])
         for variant in variants:
             estimator = estimators[variant.model]
             if variant.refine:  # the lines are found in the full-size tilted image
-                vector = estimate_upright(tilted, estimator, variant.augment, refine=True).vector
+                result = estimate_upright(tilted, estimator, variant.augment, refine=True)
+                vector = result.vector
+                model_errors[variant.label].append(
+                    rotation.angular_error_deg(result.estimate.vector, v)
+                )
             else:
                 vector = estimator.estimate(model_input, augment=variant.augment).vector
             errors[variant.label].append(rotation.angular_error_deg(vector, v))
-    truth_arr = np.array(truth)
-    results = {label: summarise(np.array(e), truth_arr) for label, e in errors.items()}
+    truth_arr, kinds_arr = np.array(truth), np.array(kinds)
+    results = {
+        label: summarise(
+            np.array(e),
+            truth_arr,
+            kinds_arr,
+            np.array(model_errors[label]) if label in model_errors else None,
+        )
+        for label, e in errors.items()
+    }
     write_figures(Path(args.out), results, errors)
     return results
 
@@ -170,6 +210,14 @@ def format_table(results: dict) -> str:
             f"{r['median_deg']:>7.2f} {100 * r['inverted']:>5.1f}% "
             f"{r['max_cell_median_deg'] or float('nan'):>8.2f}"
         )
+    for label, r in results.items():
+        kinds = ", ".join(
+            f"{kind} {100 * k['under_5']:.1f}% <5 (median {k['median_deg']:.2f}, n {k['count']})"
+            for kind, k in r.get("by_kind", {}).items()
+        )
+        worse = r.get("worse_by_2deg")
+        tail = f"; made >2 deg worse than the CNN: {100 * worse:.1f}%" if worse is not None else ""
+        lines.append(f"  {label}: {kinds}{tail}")
     return "\n".join(lines)
 
 

@@ -81,3 +81,14 @@ def test_eval_upright_command_end_to_end(tmp_path):
     assert results["VectorUp"]["max_cell_median_deg"] is None  # 6 poses: no cell has 3
     for name in ("upright_percentiles.png", "upright_cells.png"):
         assert imageio.read_image(out / name).shape[2] == 3
+
+
+def test_by_kind_and_made_worse_shares():
+    errors = np.array([1.0, 2.0, 10.0, 3.0])
+    vectors = np.tile([0.0, 0.0, 1.0], (4, 1))
+    kinds = np.array(["indoor", "indoor", "outdoor", "indoor"])
+    cnn = np.array([1.0, 5.0, 4.0, 0.5])  # sample 3 got 6 deg worse, sample 4 2.5 deg worse
+    s = eval_upright.summarise(errors, vectors, kinds, cnn)
+    assert s["by_kind"]["indoor"] == {"count": 3, "under_5": 1.0, "median_deg": 2.0}
+    assert s["by_kind"]["outdoor"]["under_5"] == 0.0
+    assert s["worse_by_2deg"] == pytest.approx(0.5)
