@@ -120,6 +120,7 @@ def evaluate(args: argparse.Namespace) -> dict:
         v.model: UprightEstimator.from_models_dir(args.models, v.model, args.threads)
         for v in variants
     }
+    input_hw = next(iter(estimators.values())).input_hw  # the upright models share one size
     lattice = poses.dealt_poses(args.poses, len(paths), args.seed)
     truth, kinds = [], []
     errors = {v.label: [] for v in variants}
@@ -130,9 +131,8 @@ def evaluate(args: argparse.Namespace) -> dict:
         if current is None or current[0] != i:
             current = (i, poses.load_rgb_panorama(paths[i][0]))
         v = lattice[i, k]
-        any_estimator = next(iter(estimators.values()))
         tilted = poses.tilt(current[1], v)
-        model_input = preprocess.resize_for_model(tilted, any_estimator.input_hw)
+        model_input = preprocess.resize_for_model(tilted, input_hw)
         truth.append(v)
         kinds.append(paths[i][1])
         for variant in variants:
