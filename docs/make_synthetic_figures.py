@@ -19,7 +19,6 @@ from service.synthetic import generate
 
 DOCS = Path(__file__).resolve().parent
 CELL_W, CELL_H, BAR = 512, 256, 22
-IMAGE_EXTS = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
 
 
 def to_rgb8(image: np.ndarray) -> np.ndarray:

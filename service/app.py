@@ -47,6 +47,7 @@ ERROR_RESPONSES = {
     }.items()
 }
 MEDIA_TYPES = {"jpeg": "image/jpeg", "png": "image/png"}
+EXTENSIONS = {"jpeg": ".jpg", "png": ".png"}
 EXR_MEDIA_TYPE = "image/x-exr"
 
 
@@ -262,7 +263,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             if output == "json":
                 return JSONResponse(body.model_dump())
             aligned = rotation.rotate(decoded.image, rotation.align_rotation(result.vector))
-            encoded = imageio.encode_image(aligned, ".jpg" if image_format == "jpeg" else ".png")
+            encoded = imageio.encode_image(aligned, EXTENSIONS[image_format])
             return Response(
                 encoded,
                 media_type=MEDIA_TYPES[image_format],
@@ -361,8 +362,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 )
             resources.metrics.record_inference("depth", result.timings_ms["depth"] / 1000)
             timings = {"decode": decode_ms, **result.timings_ms}
-            ext = ".jpg" if image_format == "jpeg" else ".png"
-            aligned = imageio.encode_image(result.aligned_image, ext)
+            aligned = imageio.encode_image(result.aligned_image, EXTENSIONS[image_format])
             exr = imageio.encode_depth_exr(result.depth)
             inline = output == "json"
             body = PipelineResponse(

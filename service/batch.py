@@ -18,8 +18,14 @@ from pathlib import Path
 import numpy as np
 
 from service import imageio, rotation
+from service.client import UprightClient
+from service.decode import decode_upload
+from service.depth import DepthEstimator
+from service.pipeline import estimate_upright, run_pipeline
+from service.preprocess import to_rgb8
 from service.progress import progress
-from service.upright import vector_summary
+from service.settings import Settings
+from service.upright import UprightEstimator, vector_summary
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
 
@@ -62,10 +68,6 @@ class LocalRunner:
     """The models in this process (loaded once)."""
 
     def __init__(self, args: argparse.Namespace) -> None:
-        from service.depth import DepthEstimator
-        from service.settings import Settings
-        from service.upright import UprightEstimator
-
         settings = Settings()
         name = settings.upright_model if args.model == "vectorup" else settings.angles_model
         self.upright = UprightEstimator.from_models_dir(settings.models_dir, name)
@@ -77,9 +79,6 @@ class LocalRunner:
         self.settings = settings
 
     def run(self, args: argparse.Namespace, path: Path) -> Iterator[tuple[str, object]]:
-        from service.decode import decode_upload
-        from service.pipeline import estimate_upright, run_pipeline
-
         decoded = decode_upload(path.read_bytes(), self.settings)
         image = decoded.image
         if args.command == "upright":
@@ -127,8 +126,6 @@ class RemoteRunner:
     """A running server, through ``service.client``."""
 
     def __init__(self, args: argparse.Namespace) -> None:
-        from service.client import UprightClient
-
         self.client = UprightClient(args.url)
 
     def run(self, args: argparse.Namespace, path: Path) -> Iterator[tuple[str, object]]:
@@ -201,16 +198,10 @@ def _write(out: Path, stem: str, kind: str, value: object, args: argparse.Namesp
         write_ply(
             out / f"{stem}.ply",
             depth,
-            _rgb8(colours),
+            to_rgb8(colours),
             _ply_frame(v, in_aligned_frame, args.ply),
             args.ply_step,
         )
-
-
-def _rgb8(image: np.ndarray) -> np.ndarray:
-    from service.preprocess import to_rgb8
-
-    return to_rgb8(image)
 
 
 def _ply_frame(v: np.ndarray, in_aligned_frame: bool, wanted: str) -> np.ndarray:

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 from service import batch, eval_depth, eval_upright, imageio, rotation
-
-Command = Callable[[argparse.Namespace], int]
+from service.synthetic import cli as synth_cli
+from training import commands as training_commands
 
 
 def _rotate(args: argparse.Namespace) -> int:
@@ -89,16 +89,12 @@ def _add_serve(sub: argparse._SubParsersAction) -> None:
 
 def _add_training(sub: argparse._SubParsersAction) -> None:
     """Training commands (they need the ``train`` extra when they run)."""
-    from training.commands import add_commands
-
-    add_commands(sub)
+    training_commands.add_commands(sub)
 
 
 def _add_synth(sub: argparse._SubParsersAction) -> None:
     """Synthetic RGB-D panoramas (``service.synthetic``)."""
-    from service.synthetic.cli import add_parser
-
-    add_parser(sub)
+    synth_cli.add_parser(sub)
 
 
 def build_parser() -> argparse.ArgumentParser:

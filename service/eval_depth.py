@@ -21,8 +21,10 @@ import numpy as np
 from service import imageio, plots, poses, rotation
 from service.depth import DepthEstimator
 from service.depth_metrics import METRIC_NAMES, image_metrics
+from service.eval_upright import PITCH_EDGES, ROLL_EDGES, cell_medians
 from service.pipeline import run_pipeline
 from service.progress import progress
+from service.synthetic import generate
 from service.upright import DEFAULT_MODELS_DIR, UprightEstimator
 
 ROWS = (
@@ -48,8 +50,6 @@ def rgbd_samples(args: argparse.Namespace) -> Iterator[tuple[str, np.ndarray, np
             if rgb is not None:
                 yield exr.stem, poses.load_rgb_panorama(rgb), imageio.read_depth_exr(exr)
         return
-    from service.synthetic import generate
-
     for i in range(args.scenes):
         scene = generate(args.first_seed + i, height=args.height, kind=args.kind)
         yield f"synthetic-{args.first_seed + i}", scene.rgb, scene.depth
@@ -140,8 +140,6 @@ def write_figures(out: Path, results: dict) -> None:
         "Abs Rel",
         "Depth error against tilt (paper Fig. 7)",
     )
-    from service.eval_upright import PITCH_EDGES, ROLL_EDGES, cell_medians
-
     grids = {
         ROWS[k][0]: cell_medians(
             np.array([m["abs_rel"] for m in results["rows"][k]]), np.stack([pitch, roll], 1)

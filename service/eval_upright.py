@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from service import plots, poses, preprocess, rotation
+from service.datasets import real_panoramas, split_real
 from service.pipeline import estimate_upright
 from service.progress import progress
 from service.upright import DEFAULT_MODELS_DIR, UprightEstimator
@@ -104,8 +105,6 @@ def image_paths(folder: Path, split: str) -> list[tuple[Path, str]]:
     if split == "all":
         files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         return [(p, "all") for p in files]
-    from service.datasets import real_panoramas, split_real
-
     train, val = split_real(real_panoramas(folder))
     return [(p.path, p.kind) for p in (val if split == "validation" else train)]
 

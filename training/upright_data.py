@@ -19,6 +19,7 @@ import numpy as np
 from service import poses
 from service.datasets import RealPanorama
 from service.progress import progress
+from service.synthetic import generate
 
 SourceLoader = Callable[[], np.ndarray]
 
@@ -88,7 +89,6 @@ def synthetic_sources(
     count: int, seed: int, height: int, kind: str = "mixed"
 ) -> list[tuple[str, SourceLoader]]:
     """(name, loader) pairs for ``count`` synthetic upright scenes, seeds ``seed + i``."""
-    from service.synthetic import generate
 
     def load(scene_seed: int) -> np.ndarray:
         return generate(scene_seed, height=height, kind=kind).rgb

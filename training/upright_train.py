@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from service import datasets, preprocess, rotation
-from service.upright import vector_to_polar_azimuth
+from service.upright import polar_azimuth_to_vector, vector_to_polar_azimuth
 from training import augment, upright_data
 from training.export import export_upright
 from training.loop import run_epochs
@@ -37,8 +37,6 @@ def _loss(model: UprightNet, x: torch.Tensor, vectors: np.ndarray) -> torch.Tens
 
 def predict_vectors(model: UprightNet, images: np.ndarray, device: str) -> np.ndarray:
     """Unit vectors (N, 3) from the torch model, in batches of 32, no augmentation."""
-    from service.upright import polar_azimuth_to_vector
-
     model.eval()
     out = []
     with torch.no_grad():
