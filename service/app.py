@@ -220,8 +220,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.get("/models")
     async def models(request: Request) -> dict:
         """The manifests of the loaded models."""
-        estimators = resources_of(request).estimators
-        return {name: e.manifest.to_json() for name, e in estimators.items()}
+        resources = resources_of(request)
+        manifests = {name: e.manifest.to_json() for name, e in resources.estimators.items()}
+        return {**manifests, "depth": resources.depth.manifest.to_json()}
 
     @app.post(
         "/upright",

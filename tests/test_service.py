@@ -155,6 +155,7 @@ def test_server_survives_and_reports(client, room):
     assert models["vectorup"]["input"]["width"] == 442
     assert models["vectorup"]["output"]["kind"] == "unit_vector"
     assert models["anglesup"]["output"]["kind"] == "polar_azimuth_deg"
+    assert models["depth"]["output"]["kind"] == "depth" and models["depth"]["input"]["width"] == 512
 
 
 @pytest.mark.slow
