@@ -19,8 +19,8 @@ import numpy as np
 
 from service import plots, poses, preprocess, rotation
 from service.datasets import real_panoramas, split_real
-from service.pipeline import estimate_upright
 from service.progress import progress
+from service.refine import refine_upright
 from service.upright import DEFAULT_MODELS_DIR, UprightEstimator
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
@@ -134,16 +134,16 @@ def evaluate(args: argparse.Namespace) -> dict:
         model_input = preprocess.resize_for_model(tilted, input_hw)
         truth.append(v)
         kinds.append(paths[i][1])
+        estimates = {}  # (model, augment) -> the CNN's vector, shared by the variants
         for variant in variants:
-            estimator = estimators[variant.model]
+            key = (variant.model, variant.augment)
+            if key not in estimates:
+                estimator = estimators[variant.model]
+                estimates[key] = estimator.estimate(model_input, augment=variant.augment).vector
+            vector = estimates[key]
             if variant.refine:  # the lines are found in the full-size tilted image
-                result = estimate_upright(tilted, estimator, variant.augment, refine=True)
-                vector = result.vector
-                model_errors[variant.label].append(
-                    rotation.angular_error_deg(result.estimate.vector, v)
-                )
-            else:
-                vector = estimator.estimate(model_input, augment=variant.augment).vector
+                model_errors[variant.label].append(rotation.angular_error_deg(vector, v))
+                vector = refine_upright(tilted, vector).vector
             errors[variant.label].append(rotation.angular_error_deg(vector, v))
     truth_arr, kinds_arr = np.array(truth), np.array(kinds)
     results = {

@@ -74,11 +74,34 @@ def _clean_depth(depth: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(clean, dtype=np.float32)
 
 
-def encode_depth_exr(depth: np.ndarray) -> bytes:
-    """EXR bytes of a depth map in metres (float32, channel ``Y``, ZIP); NaN/inf/<=0 -> 0."""
+FLOAT32_MANTISSA_BITS = 23
+
+
+def round_mantissa(values: np.ndarray, bits: int) -> np.ndarray:
+    """float32 ``values`` rounded to ``bits`` mantissa bits (relative error <= 2^-(bits+1)).
+
+    Rounds half away from zero on the bit pattern; ``bits`` = 23 returns the values unchanged.
+    The dropped low bits are noise for a depth estimate, and ZIP compresses the rest far better.
+    """
+    if not 1 <= bits <= FLOAT32_MANTISSA_BITS:
+        raise ValueError(f"bits must be in [1, 23]. Got {bits}.")
+    drop = FLOAT32_MANTISSA_BITS - bits
+    if drop == 0:
+        return values
+    pattern = np.ascontiguousarray(values, np.float32).view(np.uint32)
+    rounded = (pattern + np.uint32(1 << (drop - 1))) & np.uint32((0xFFFFFFFF << drop) & 0xFFFFFFFF)
+    return rounded.view(np.float32)
+
+
+def encode_depth_exr(depth: np.ndarray, mantissa_bits: int = FLOAT32_MANTISSA_BITS) -> bytes:
+    """EXR bytes of a depth map in metres (float32, channel ``Y``, ZIP); NaN/inf/<=0 -> 0.
+
+    ``mantissa_bits`` < 23 stores the values rounded to that precision (``round_mantissa``).
+    """
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     stream = io.BytesIO()
-    OpenEXR.File(header, {DEPTH_CHANNEL: _clean_depth(depth)}).write(stream)
+    channel = round_mantissa(_clean_depth(depth), mantissa_bits)
+    OpenEXR.File(header, {DEPTH_CHANNEL: channel}).write(stream)
     return stream.getvalue()
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import itertools
 import math
 import os
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Literal
 
@@ -347,6 +348,27 @@ def _remap(padded: np.ndarray, maps: tuple[np.ndarray, np.ndarray | None], flag:
     return out
 
 
+def _sample_blocks(
+    rotation: np.ndarray,
+    in_hw: tuple[int, int],
+    out: np.ndarray,
+    pad: int,
+    sample: Callable[[tuple[np.ndarray, np.ndarray]], np.ndarray],
+) -> np.ndarray:
+    """Fill ``out`` block of rows by block of rows on the thread pool: ``sample(maps)`` gets
+    the block's float32 source (column, row) maps while they are still in cache, so the
+    full-size map is never materialised."""
+    q = rotation.T
+    out_hw = out.shape[:2]
+    phi = latitudes(out_hw[0])
+
+    def fill(rows: slice) -> None:
+        out[rows] = sample(_map_rows(q, phi[rows], in_hw, out_hw[1], pad))
+
+    list(_map_pool.map(fill, _row_blocks(out_hw)))
+    return out
+
+
 def _rotate_blocks(
     padded: np.ndarray,
     rotation: np.ndarray,
@@ -355,24 +377,18 @@ def _rotate_blocks(
     pad: int,
     flag: int,
 ) -> np.ndarray:
-    """Map and remap block by block on the thread pool: each block's map is still in cache
-    when the remap reads it, and the full-size map is never materialised."""
-    q = rotation.T
-    phi = latitudes(out_hw[0])
-    out = np.empty((*out_hw, *padded.shape[2:]), padded.dtype)
-
+    """Map and remap ``padded`` block by block (``_sample_blocks``)."""
     # cv2 quantises float maps to 1/32 pixel for integer images anyway; doing it per block
     # is faster. Float images keep float maps, which cv2 interpolates exactly.
     fixed_point = padded.dtype != np.float32 and max(padded.shape[:2]) < _INT16_LIMIT
 
-    def fill(rows: slice) -> None:
-        maps = _map_rows(q, phi[rows], in_hw, out_hw[1], pad)
+    def sample(maps: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
         if fixed_point:
             maps = cv2.convertMaps(*maps, cv2.CV_16SC2, nninterpolation=flag == cv2.INTER_NEAREST)
-        out[rows] = _remap(padded, maps, flag)
+        return _remap(padded, maps, flag)
 
-    list(_map_pool.map(fill, _row_blocks(out_hw)))
-    return out
+    out = np.empty((*out_hw, *padded.shape[2:]), padded.dtype)
+    return _sample_blocks(rotation, in_hw, out, pad, sample)
 
 
 def rotate(
@@ -444,18 +460,21 @@ def rotate_depth(
         if shift is not None:
             return np.roll(depth, shift, axis=1)
     padded = pad_for_sampling(depth, 1)
-    maps = sampling_map(rotation, depth.shape, (out_h, out_w), 1)
-    corner_maps = (maps[0] - np.float32(0.5), maps[1] - np.float32(0.5))
     block = np.ones((2, 2), np.uint8)
-    # min / max over the 2x2 block whose top-left pixel is the sample's floor.
+    # min / max over the 2x2 block whose top-left pixel is the sample's floor, one image.
     block_min = cv2.erode(padded, block, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
     block_max = cv2.dilate(padded, block, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
-    low = _remap(block_min, corner_maps, cv2.INTER_NEAREST)
-    high = _remap(block_max, corner_maps, cv2.INTER_NEAREST)
-    smooth = (low > 0) & (high <= low * np.float32(1.0 + max_relative_step))
-    linear = _remap(padded, maps, cv2.INTER_LINEAR)
-    nearest = _remap(padded, maps, cv2.INTER_NEAREST)
-    return np.where(smooth, linear, nearest)
+    bounds = np.dstack([block_min, block_max])
+    step = np.float32(1.0 + max_relative_step)
+
+    def sample(maps: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        corner_maps = (maps[0] - np.float32(0.5), maps[1] - np.float32(0.5))
+        low, high = cv2.split(_remap(bounds, corner_maps, cv2.INTER_NEAREST))
+        smooth = (low > 0) & (high <= low * step)
+        linear = _remap(padded, maps, cv2.INTER_LINEAR)
+        return np.where(smooth, linear, _remap(padded, maps, cv2.INTER_NEAREST))
+
+    return _sample_blocks(rotation, depth.shape, np.empty((out_h, out_w), np.float32), 1, sample)
 
 
 # --------------------------------------------------------------------------------------------

@@ -19,6 +19,9 @@ def create_session(manifest: ModelManifest, threads: int = 0) -> ort.InferenceSe
     options = ort.SessionOptions()
     options.intra_op_num_threads = threads
     options.inter_op_num_threads = 1
+    # Idle intra-op threads sleep instead of spinning: with concurrent requests on few cores a
+    # spinning pool burns the CPU that the other requests need.
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     try:
         session = ort.InferenceSession(
             str(manifest.path), sess_options=options, providers=["CPUExecutionProvider"]

@@ -33,6 +33,13 @@ class Settings(BaseSettings):
         description="ONNX Runtime intra-op threads of the depth session (0: all cores); "
         "with one, concurrent requests use the other core",
     )
+    exr_mantissa_bits: int = Field(
+        12,
+        ge=1,
+        le=23,
+        description="mantissa bits kept in depth EXR answers (23: exact float32; 12: relative "
+        "precision 1.2e-4, 0.6 mm at 5 m, and a 4x smaller file)",
+    )
     inference_workers: int = Field(3, description="requests computed at the same time")
     max_queue: int = Field(16, description="requests waiting beyond the workers before 503")
     retry_after_s: int = Field(2, description="Retry-After of a 503 when the queue is full")

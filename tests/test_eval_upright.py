@@ -49,7 +49,7 @@ def test_eval_upright_command_end_to_end(tmp_path):
     torch.manual_seed(0)
     models = tmp_path / "models"
     export_upright(
-        UprightNet("vector"), models / "upright.onnx", (221, 442), {"samples": 0, "best": 0}
+        UprightNet("vector"), models / "upright.onnx", (160, 320), {"samples": 0, "best": 0}
     )
     images = tmp_path / "images"
     images.mkdir()

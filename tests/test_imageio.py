@@ -27,6 +27,34 @@ def test_depth_exr_round_trip_and_header(tmp_path):
     np.testing.assert_array_equal(back[mask], depth[mask])
 
 
+@pytest.mark.parametrize("bits", [8, 10, 12])
+def test_rounded_mantissa_is_within_half_a_step_and_compresses(bits):
+    # a smooth room-like field with a network's float noise in the low bits
+    rows, cols = np.mgrid[0:256, 0:512]
+    smooth = 0.3 + 40.0 * (1.0 + np.sin(rows / 40.0) * np.cos(cols / 60.0))
+    noise = np.random.default_rng(1).uniform(-1e-4, 1e-4, smooth.shape)
+    depth = (smooth * (1.0 + noise)).astype(np.float32)
+    rounded = imageio.round_mantissa(depth, bits)
+    relative = np.abs(rounded.astype(np.float64) - depth) / depth
+    assert relative.max() <= 2.0 ** -(bits + 1)
+    # the value is the nearest one with that many bits: one step further is always worse
+    step = 2.0 ** np.floor(np.log2(depth.astype(np.float64))) * 2.0**-bits
+    assert np.all(np.abs(rounded - depth) <= step / 2 + 1e-12)
+    assert np.all(rounded.view(np.uint32) & np.uint32((1 << (23 - bits)) - 1) == 0)
+    exact = imageio.encode_depth_exr(depth)
+    small = imageio.encode_depth_exr(depth, bits)
+    assert len(small) < 0.7 * len(exact)
+    np.testing.assert_array_equal(imageio.decode_depth_exr(small), rounded)
+
+
+def test_full_mantissa_and_bad_bit_counts():
+    depth = np.array([[1.0, 1.0000001, 3.3]], np.float32)
+    np.testing.assert_array_equal(imageio.round_mantissa(depth, 23), depth)
+    for bits in (0, 24):
+        with pytest.raises(ValueError, match="bits"):
+            imageio.round_mantissa(depth, bits)
+
+
 def test_depth_exr_rejects_garbage_and_wrong_channels():
     with pytest.raises(ValueError, match="OpenEXR"):
         imageio.decode_depth_exr(b"not an exr")

@@ -16,6 +16,7 @@ import pytest
 from service import imageio
 from service import rotation as rc
 from service.client import ApiClientError, UprightClient
+from service.settings import Settings
 from service.synthetic import generate
 from tests.conftest import MODELS, running_server
 
@@ -152,7 +153,8 @@ def test_server_survives_and_reports(client, room):
     assert 'upright360_requests_total{path="/upright",status="200"}' in metrics
     assert 'upright360_inference_seconds_count{model="vectorup"}' in metrics
     models = client.get("/models").json()
-    assert models["vectorup"]["input"]["width"] == 442
+    shipped = json.loads((MODELS / "upright.json").read_text())
+    assert models["vectorup"]["input"] == shipped["input"]
     assert models["vectorup"]["output"]["kind"] == "unit_vector"
     assert models["anglesup"]["output"]["kind"] == "polar_azimuth_deg"
     assert models["depth"]["output"]["kind"] == "depth" and models["depth"]["input"]["width"] == 512
@@ -263,3 +265,14 @@ def test_depth_endpoint_formats(client, room, fmt, decode):
     depth = decode(client.depth(imageio.encode_image(room, ".jpg"), depth_format=fmt))
     assert depth.shape == (512, 1024) and depth.dtype == np.float32
     assert (depth > 0).mean() > 0.95
+
+
+def test_depth_exr_answer_is_the_exact_depth_at_the_documented_precision(client, room):
+    body = imageio.encode_image(room, ".jpg")
+    exact = np.load(io.BytesIO(client.depth(body, depth_format="npy")))
+    exr = imageio.decode_depth_exr(client.depth(body, depth_format="exr"))
+    bits = Settings().exr_mantissa_bits
+    valid = exact > 0
+    relative = np.abs(exr[valid].astype(np.float64) - exact[valid]) / exact[valid]
+    assert relative.max() <= 2.0 ** -(bits + 1)
+    assert np.array_equal(exr, imageio.round_mantissa(exact, bits))

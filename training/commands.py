@@ -21,8 +21,14 @@ def add_train_upright(sub: argparse._SubParsersAction) -> None:
         default="sphere",
         help="VectorUp's regression layer (AnglesUp always uses gap)",
     )
+    p.add_argument(
+        "--cell-loss-weight",
+        type=float,
+        default=1.0,
+        help="weight of the per-cell loss of the spherical head (0: the paper's loss alone)",
+    )
     p.add_argument("--workdir", default=None, help="default ~/.cache/upright360/upright-KIND")
-    p.add_argument("--input-size", type=_size, default=(221, 442), help="WxH, default 442x221")
+    p.add_argument("--input-size", type=_size, default=(160, 320), help="WxH, default 320x160")
     p.add_argument("--real-poses", type=int, default=240, help="poses per real train panorama")
     p.add_argument("--synthetic", type=int, default=800, help="synthetic scenes")
     p.add_argument("--synthetic-poses", type=int, default=4, help="poses per synthetic scene")

@@ -11,6 +11,9 @@ VectorUp's regression layer can read the feature map in two ways:
   head sums them over the sphere weighted by the cells' solid angle. It is still one linear
   layer with three outputs, but it knows where each cell looks: shifting the features by whole
   cells turns its output about z exactly as the same yaw turns the true up vector.
+  Each cell's own term, turned into the global frame, is an up-vector estimate by itself:
+  training can supervise every cell (``cell_vector_loss``), a dense up field in the manner of
+  Perspective Fields (Jin et al., CVPR 2023), which gives h x w signals per image instead of one.
 """
 
 from __future__ import annotations
@@ -43,9 +46,13 @@ class SphericalHead(nn.Module):
         self.conv = nn.Conv2d(channels, 3, kernel_size=1)
         self.register_buffer("frames", cell_frames(feature_hw))
 
-    def forward(self, features: torch.Tensor) -> torch.Tensor:
+    def cells(self, features: torch.Tensor) -> torch.Tensor:
+        """(N, 3, h, w): every cell's term in the global frame (summing them gives forward)."""
         local = self.conv(features)  # (N, 3, h, w): east, north, outward components
-        return torch.einsum("nkhw,kjhw->nj", local, self.frames)
+        return torch.einsum("nkhw,kjhw->njhw", local, self.frames)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return self.cells(features).sum(dim=(2, 3))
 
 
 class UprightNet(nn.Module):
@@ -61,7 +68,7 @@ class UprightNet(nn.Module):
         frozen_blocks: int = 5,
         dropout: float = 0.2,
         head: str | None = None,
-        input_hw: tuple[int, int] = (221, 442),
+        input_hw: tuple[int, int] = (160, 320),
     ) -> None:
         super().__init__()
         if kind not in ("vector", "angles"):
@@ -81,9 +88,13 @@ class UprightNet(nn.Module):
             self.regressor = nn.Linear(channels, 3 if kind == "vector" else 2)
         self.register_buffer("angle_scale", torch.tensor([180.0, 360.0]))
 
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """The encoder's last feature map, after dropout: (N, 1280, h, w)."""
+        return self.dropout(self.encoder(x)[-1])
+
     def raw(self, x: torch.Tensor) -> torch.Tensor:
         """The regression layer's output before normalisation / degree scaling."""
-        features = self.dropout(self.encoder(x)[-1])
+        features = self.features(x)
         if self.head == "sphere":
             return self.regressor(features)
         return self.regressor(features.mean(dim=(2, 3)))
@@ -91,7 +102,7 @@ class UprightNet(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         out = self.raw(x)
         if self.kind == "vector":
-            return out / out.norm(dim=1, keepdim=True).clamp_min(1e-8)
+            return unit(out)
         return out * self.angle_scale
 
     def parameter_groups(self, lr_new: float, lr_pretrained: float) -> list[dict]:
@@ -103,6 +114,11 @@ class UprightNet(nn.Module):
         ]
 
 
+def unit(v: torch.Tensor, dim: int = 1) -> torch.Tensor:
+    """``v`` normalised to unit length along ``dim``."""
+    return v / v.norm(dim=dim, keepdim=True).clamp_min(1e-8)
+
+
 def vector_loss(predicted_unit: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Mean of ||v/|v| - v_gt||^2 = 2(1 - cos theta)."""
     return ((predicted_unit - target) ** 2).sum(dim=1).mean()
@@ -111,3 +127,12 @@ def vector_loss(predicted_unit: torch.Tensor, target: torch.Tensor) -> torch.Ten
 def angles_loss(raw_scaled: torch.Tensor, target_scaled: torch.Tensor) -> torch.Tensor:
     """Mean squared error on (polar / 180, azimuth / 360), as Deep360Up regresses angles."""
     return ((raw_scaled - target_scaled) ** 2).sum(dim=1).mean()
+
+
+def cell_vector_loss(cells: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Mean over cells and samples of 2(1 - cos) between each cell's unit vector and the label.
+
+    ``cells``: (N, 3, h, w) from ``SphericalHead.cells``; ``target``: (N, 3) unit vectors.
+    The cells' solid-angle weights are positive, so normalising removes them.
+    """
+    return ((unit(cells) - target[:, :, None, None]) ** 2).sum(dim=1).mean()

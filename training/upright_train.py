@@ -19,17 +19,31 @@ from service.upright import polar_azimuth_to_vector, vector_to_polar_azimuth
 from training import augment, upright_data
 from training.export import export_upright
 from training.loop import run_epochs
-from training.upright_model import UprightNet, angles_loss, vector_loss
+from training.upright_model import (
+    UprightNet,
+    angles_loss,
+    cell_vector_loss,
+    unit,
+    vector_loss,
+)
 
 
 def _tensor(images: np.ndarray, device: str) -> torch.Tensor:
     return torch.from_numpy(preprocess.normalise(images)).to(device)
 
 
-def _loss(model: UprightNet, x: torch.Tensor, vectors: np.ndarray) -> torch.Tensor:
+def _loss(
+    model: UprightNet, x: torch.Tensor, vectors: np.ndarray, cell_weight: float
+) -> torch.Tensor:
+    """The paper's loss on the model's output, plus ``cell_weight`` times the per-cell loss
+    (spherical head only)."""
     if model.kind == "vector":
         target = torch.as_tensor(vectors, dtype=torch.float32, device=x.device)
-        return vector_loss(model(x), target)
+        if model.head != "sphere":
+            return vector_loss(model(x), target)
+        cells = model.regressor.cells(model.features(x))
+        loss = vector_loss(unit(cells.sum(dim=(2, 3))), target)
+        return loss + cell_weight * cell_vector_loss(cells, target)
     scaled = vector_to_polar_azimuth(vectors) / np.array([180.0, 360.0])
     target = torch.as_tensor(scaled, dtype=torch.float32, device=x.device)
     return angles_loss(model.raw(x), target)
@@ -132,7 +146,8 @@ def run(args: argparse.Namespace) -> int:
 
     def step() -> tuple[torch.Tensor, int]:
         images, vectors = augment.augment_batch(*next(stream), rng)
-        return _loss(model, _tensor(images, args.device), vectors), len(images)
+        x = _tensor(images, args.device)
+        return _loss(model, x, vectors, args.cell_loss_weight), len(images)
 
     state = run_epochs(
         args,
