@@ -119,7 +119,6 @@ def evaluate(args: argparse.Namespace) -> dict:
         v.model: UprightEstimator.from_models_dir(args.models, v.model, args.threads)
         for v in variants
     }
-    input_hw = next(iter(estimators.values())).input_hw  # the upright models share one size
     lattice = poses.dealt_poses(args.poses, len(paths), args.seed)
     truth, kinds = [], []
     errors = {v.label: [] for v in variants}
@@ -131,7 +130,7 @@ def evaluate(args: argparse.Namespace) -> dict:
             current = (i, poses.load_rgb_panorama(paths[i][0]))
         v = lattice[i, k]
         tilted = poses.tilt(current[1], v)
-        model_input = preprocess.resize_for_model(tilted, input_hw)
+        model_inputs = {}  # input size -> the tilted image resized once for the models of it
         truth.append(v)
         kinds.append(paths[i][1])
         estimates = {}  # (model, augment) -> the CNN's vector, shared by the variants
@@ -139,7 +138,10 @@ def evaluate(args: argparse.Namespace) -> dict:
             key = (variant.model, variant.augment)
             if key not in estimates:
                 estimator = estimators[variant.model]
-                estimates[key] = estimator.estimate(model_input, augment=variant.augment).vector
+                hw = estimator.input_hw
+                if hw not in model_inputs:
+                    model_inputs[hw] = preprocess.resize_for_model(tilted, hw)
+                estimates[key] = estimator.estimate(model_inputs[hw], variant.augment).vector
             vector = estimates[key]
             if variant.refine:  # the lines are found in the full-size tilted image
                 model_errors[variant.label].append(rotation.angular_error_deg(vector, v))

@@ -282,7 +282,7 @@ def line_confidence(
 
 
 def refine_upright(
-    image: np.ndarray,
+    image: np.ndarray | None,
     v0: np.ndarray | list[float] | tuple[float, ...],
     max_deviation_deg: float = 30.0,
     min_inliers: int = 20,
@@ -305,10 +305,13 @@ def refine_upright(
     vanishing point has a large share; see ``Refinement.support_share``); otherwise v0 is kept
     (normalised), ``refined`` is False and ``reason`` says why. The result always has a
     positive dot product with v0 and, when refined, lies within ``max_deviation_deg`` of it.
-    ``segments`` may pass ``detect_segments(image)`` computed before.
+    ``segments`` may pass ``detect_segments(image)`` computed before (``image`` may then be
+    None).
     """
     v0 = rc.as_unit_vector(v0)
     if segments is None:
+        if image is None:
+            raise ValueError("refine_upright needs the image or its segments")
         segments = detect_segments(image)
     gate = math.sin(math.radians(max_deviation_deg))
     keep = np.abs(segments.normals @ v0) < gate
@@ -409,6 +412,8 @@ def manhattan_yaw(
     """
     v = rc.as_unit_vector(v)
     if segments is None:
+        if image is None:
+            raise ValueError("refine_upright needs the image or its segments")
         segments = detect_segments(image)
     n = segments.normals @ rc.align_rotation(v).T  # normals in the aligned frame
     horizontal = np.hypot(n[:, 0], n[:, 1])

@@ -84,9 +84,11 @@ def test_precomputed_segments_give_the_same_result():
     v0 = perturb(TILTS[3], 12.0)
     segments = detect_segments(image)
     assert len(segments) > 100
-    a, b = refine_upright(image, v0), refine_upright(image, v0, segments=segments)
+    a, b = refine_upright(image, v0), refine_upright(None, v0, segments=segments)
     np.testing.assert_array_equal(a.vector, b.vector)
     assert rc.angular_error_deg(a.vector, TILTS[3]) < 0.5
+    with pytest.raises(ValueError, match="image or its segments"):
+        refine_upright(None, v0)
 
 
 def test_sign_follows_the_prior():
