@@ -2,7 +2,9 @@
 
 - /upright on a 2048x1024 JPEG: p50 / p90 latency with one client (TTA on, the default);
 - /pipeline on a 2048x1024 JPEG: p50 with one client; throughput with 1 and 4 clients;
-- memory: 16 concurrent 8192x4096 JPEG uploads to /upright; peak RSS of the server (VmHWM).
+- memory: 16 concurrent 8192x4096 JPEG uploads to /upright; peak RSS of the server (VmHWM);
+- the depth EXR of that 2048x1024 input (exact, from /depth?format=npy): size and ZIP writing
+  time with every mantissa bit and with the service's ``exr_mantissa_bits``.
 
     python bench/bench_service.py [--requests 20]
 """
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import io
 import statistics
 import time
 from pathlib import Path
@@ -20,6 +23,7 @@ import numpy as np
 
 from service import imageio, rotation
 from service.localserver import ROOT, running_server
+from service.settings import Settings
 from service.synthetic import generate
 
 
@@ -69,6 +73,16 @@ async def burst(url: str, body: bytes, count: int) -> list[int]:
         return [r.status_code for r in await asyncio.gather(*calls)]
 
 
+def exr_costs(depth: np.ndarray, bits: int, repeats: int = 10) -> tuple[float, float]:
+    """(MB, median ms) of ``imageio.encode_depth_exr(depth, bits)``."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        data = imageio.encode_depth_exr(depth, bits)
+        times.append((time.perf_counter() - start) * 1000)
+    return len(data) / 1e6, statistics.median(times)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--requests", type=int, default=20)
@@ -92,6 +106,12 @@ def main() -> None:
             f"/pipeline throughput: 1 client {one:.2f} req/s, 4 clients {four:.2f} req/s "
             f"({four / one:.2f}x)"
         )
+        with httpx.Client(base_url=url, timeout=120) as http:
+            answer = http.post("/depth?format=npy", files={"image": ("p.jpg", body)})
+        depth = np.load(io.BytesIO(answer.raise_for_status().content))
+    for bits in sorted({imageio.FLOAT32_MANTISSA_BITS, Settings().exr_mantissa_bits}):
+        size_mb, ms = exr_costs(depth, bits)
+        print(f"depth EXR 2048x1024, {bits} mantissa bits: {size_mb:.2f} MB, ZIP in {ms:.1f} ms")
     with running_server(env) as (url, pid):
         big = panorama_jpeg(4096)
         statuses = asyncio.run(burst(url, big, 16))

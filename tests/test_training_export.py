@@ -73,3 +73,22 @@ def test_spherical_head_turns_with_a_yaw_of_its_features():
     with torch.no_grad():
         flipped = head(torch.flip(features, dims=[2]))[0].numpy()
     assert np.abs(flipped - out).max() > 1e-3
+
+
+def test_cell_vectors_sum_to_the_head_output_and_their_loss_sees_every_cell():
+    from training.upright_model import SphericalHead, cell_vector_loss
+
+    torch.manual_seed(3)
+    head = SphericalHead(4, (4, 8)).eval()
+    features = torch.randn(2, 4, 4, 8)
+    with torch.no_grad():
+        cells = head.cells(features)
+        torch.testing.assert_close(cells.sum(dim=(2, 3)), head(features))
+    up = torch.tensor([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    # every cell pointing up (at any positive length): zero loss
+    aligned = up[:, :, None, None] * torch.rand(2, 1, 4, 8).add(0.1)
+    assert float(cell_vector_loss(aligned, up)) == pytest.approx(0.0, abs=1e-6)
+    # one cell of 64 pointing sideways adds 2(1 - cos 90 deg) / 64
+    one_off = aligned.clone()
+    one_off[0, :, 1, 2] = torch.tensor([1.0, 0.0, 0.0])
+    assert float(cell_vector_loss(one_off, up)) == pytest.approx(2.0 / 64, rel=1e-5)
