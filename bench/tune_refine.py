@@ -6,51 +6,69 @@ augmentation, detects the line segments once per sample, then refines with every
 ``--gates`` (the search radius around the CNN's vector, degrees). Prints, per gate, the share
 under 5 degrees, the share made worse by more than 2 degrees than the CNN, and the share
 refined. The default in ``service.refine`` is the gate chosen from this table.
+``--synthetic N`` uses N held-out synthetic rooms (seeds from 2,000,000, disjoint from training
+and from eval-depth's) instead, one pose each with pitch in [-90, 90] and roll in [-180, 180]
+as in eval-depth.
 
     python bench/tune_refine.py --images ../shared/data/panoramas --poses 20
+    python bench/tune_refine.py --synthetic 100
 """
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
 from service import poses, rotation
 from service.eval_upright import image_paths
-from service.progress import progress
 from service.refine import detect_segments, refine_upright
+from service.synthetic import generate
 from service.upright import DEFAULT_MODELS_DIR, UprightEstimator
+
+
+def tilted_samples(args: argparse.Namespace) -> Iterator[tuple[np.ndarray, str, np.ndarray]]:
+    """(true up vector, kind, tilted panorama) for every sample of the run."""
+    if args.synthetic:
+        rng = np.random.default_rng(args.seed)
+        for i in range(args.synthetic):
+            room = generate(2_000_000 + i, height=512, kind="indoor").rgb
+            v = rotation.pitch_roll_to_vector(rng.uniform(-90, 90), rng.uniform(-180, 180))
+            yield v, "indoor", poses.tilt(room, v)
+        return
+    if not args.images:
+        raise SystemExit("--images or --synthetic is needed")
+    paths = image_paths(Path(args.images), args.split)
+    lattice = poses.dealt_poses(args.poses, len(paths), args.seed)
+    for i, (path, kind) in enumerate(paths):
+        upright = poses.load_rgb_panorama(path)
+        for k in range(args.poses):
+            yield lattice[i, k], kind, poses.tilt(upright, lattice[i, k])
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--images", required=True, help="real panoramas folder (SOURCES.tsv)")
+    parser.add_argument("--images", help="real panoramas folder (SOURCES.tsv)")
+    parser.add_argument("--synthetic", type=int, default=0, help="held-out rooms instead")
     parser.add_argument("--split", choices=["train", "validation"], default="train")
     parser.add_argument("--poses", type=int, default=20, help="poses per panorama")
-    parser.add_argument("--gates", type=float, nargs="+", default=[10, 15, 20, 25, 30])
+    parser.add_argument("--gates", type=float, nargs="+", default=[10, 15, 20, 25, 30, 40, 50])
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--models", default=str(DEFAULT_MODELS_DIR))
     args = parser.parse_args()
 
-    paths = image_paths(Path(args.images), args.split)
     estimator = UprightEstimator.from_models_dir(Path(args.models), "upright")
-    lattice = poses.dealt_poses(args.poses, len(paths), args.seed)
     samples = []  # (truth, kind, CNN vector, segments); the image is only needed for them
-    jobs = [(i, k) for i in range(len(paths)) for k in range(args.poses)]
-    upright = None
-    for i, k in progress(jobs, label="samples"):
-        if k == 0:
-            upright = poses.load_rgb_panorama(paths[i][0])
-        tilted = poses.tilt(upright, lattice[i, k])
+    for truth, kind, tilted in tilted_samples(args):  # one full-size image at a time
         v0 = estimator.estimate(tilted).vector
-        samples.append((lattice[i, k], paths[i][1], v0, detect_segments(tilted)))
-
+        samples.append((truth, kind, v0, detect_segments(tilted)))
+    source = f"{args.synthetic} synthetic rooms" if args.synthetic else f"the {args.split} split"
     model_errors = np.array([rotation.angular_error_deg(s[2], s[0]) for s in samples])
     kinds = np.array([s[1] for s in samples])
     print(
-        f"{len(samples)} samples of the {args.split} split; CNN + TTA alone: "
+        f"{len(samples)} samples of {source}; CNN + TTA alone: "
         f"{np.mean(model_errors < 5):.1%} under 5 deg, median {np.median(model_errors):.2f}"
     )
     print(f"{'gate':>6} {'<5':>7} {'indoor<5':>9} {'outdoor<5':>10} {'worse>2':>8} {'refined':>8}")

@@ -61,7 +61,7 @@ def main() -> None:
         axis=0,
     )
     imageio.write_image(args.out, sheet, quality=85)
-    print(f"wrote {args.out}")
+    print(f"wrote {args.out}: estimated up vector {error:.2f} deg from the truth")
 
 
 if __name__ == "__main__":

@@ -26,7 +26,8 @@ vector, so the line segments of the panorama pin it down to a fraction of a degr
 Contract: ``refine_upright(...).vector`` is v0 (normalised) when ``refined`` is False, and
 otherwise within ``max_deviation_deg`` of v0. A v0 that is far off can be "refined" onto a
 different line family (e.g. a horizontal vanishing point) only if that family lies within the
-gate of v0; refinement sharpens a prior, it does not replace it.
+gate of v0; refinement sharpens a prior, it does not replace it. ``bench/tune_refine.py``
+compares gates; the README says why the default stays at 30 degrees.
 
 Frame and units: the rotation core's (``service/rotation.py``, ``CONVENTIONS.md``); vectors
 are unit 3-vectors in the input panorama's frame, angles are degrees unless a name says

@@ -26,7 +26,9 @@ class Settings(BaseSettings):
     max_width: int = Field(12000, description="wider images get 413 (read from the header)")
     max_height: int = Field(6000, description="taller images get 413 (read from the header)")
     upright_threads: int = Field(
-        2, description="ONNX Runtime intra-op threads of the upright sessions (0: all cores)"
+        1,
+        description="ONNX Runtime intra-op threads of the upright sessions (0: all cores); "
+        "the 320x160 model is too small to gain from a second one",
     )
     depth_threads: int = Field(
         1,
