@@ -49,6 +49,18 @@ def scene_or_none(seed: int, height: int, kind: str):
         return None
 
 
+def tilt_and_prior(rng: np.random.Generator, max_tilt_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """A random true up vector and a prior 5..15 degrees off it, as a coarse CNN would give."""
+    v = random_tilt(rng, max_tilt_deg)
+    return v, perturb(rng, v, 5.0, 15.0)
+
+
+def refined_error(rgb: np.ndarray, v: np.ndarray, v0: np.ndarray) -> tuple[bool, float]:
+    """(refined, error in degrees) of the refinement of ``rgb`` tilted to ``v`` from ``v0``."""
+    result = refine_upright(rc.rotate(rgb, rc.align_rotation(v).T), v0)
+    return result.refined, rc.angular_error_deg(result.vector, v)
+
+
 def timed(image: np.ndarray, v0: np.ndarray):
     start = time.perf_counter()
     result = refine_upright(image, v0)
@@ -69,8 +81,7 @@ def main() -> None:
     for k in range(args.scenes):
         seed = args.first_seed + k
         scene = scene_or_none(seed, args.height, "indoor")
-        v = random_tilt(rng, args.max_tilt)
-        v0 = perturb(rng, v, 5.0, 15.0)
+        v, v0 = tilt_and_prior(rng, args.max_tilt)
         if scene is None:
             continue
         image = rc.rotate(scene.rgb, rc.align_rotation(v).T)
@@ -107,12 +118,9 @@ def main() -> None:
     outdoor = []
     for k in range(args.outdoor):
         scene = scene_or_none(args.first_seed + k, args.height, "outdoor")
-        v = random_tilt(rng, args.max_tilt)
-        v0 = perturb(rng, v, 5.0, 15.0)
-        if scene is None:
-            continue
-        result = refine_upright(rc.rotate(scene.rgb, rc.align_rotation(v).T), v0)
-        outdoor.append((result.refined, rc.angular_error_deg(result.vector, v)))
+        v, v0 = tilt_and_prior(rng, args.max_tilt)
+        if scene is not None:
+            outdoor.append(refined_error(scene.rgb, v, v0))
     if outdoor:
         refined = [e for r, e in outdoor if r]
         print(
@@ -127,10 +135,8 @@ def main() -> None:
     for k in range(args.outdoor):
         described = synthetic.describe(args.first_seed + k, "outdoor")
         image = synthetic.render(dataclasses.replace(described, prisms=[], spheres=[]), args.height)
-        v = random_tilt(rng, args.max_tilt)
-        v0 = perturb(rng, v, 5.0, 15.0)
-        result = refine_upright(rc.rotate(image.rgb, rc.align_rotation(v).T), v0)
-        bare.append((result.refined, rc.angular_error_deg(result.vector, v)))
+        v, v0 = tilt_and_prior(rng, args.max_tilt)
+        bare.append(refined_error(image.rgb, v, v0))
     if bare:
         refined = [e for r, e in bare if r]
         print(

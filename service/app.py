@@ -156,12 +156,12 @@ def multipart_body(parts: list[tuple[str, bytes]]) -> tuple[bytes, str]:
     return b"".join(chunks), f"multipart/mixed; boundary={boundary}"
 
 
-def _encode_depth(depth: np.ndarray, depth_format: str, settings: Settings) -> tuple[bytes, str]:
+def _encode_depth(depth: np.ndarray, depth_format: str, mantissa_bits: int) -> tuple[bytes, str]:
     if depth_format == "png16":
         return imageio.encode_depth_png16(depth), "image/png"
     if depth_format == "npy":
         return imageio.encode_depth_npy(depth), "application/x-npy"
-    return imageio.encode_depth_exr(depth, settings.exr_mantissa_bits), EXR_MEDIA_TYPE
+    return imageio.encode_depth_exr(depth, mantissa_bits), EXR_MEDIA_TYPE
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -305,7 +305,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             decoded = decode_upload(data, resources.settings)
             depth_map = resources.depth.predict(decoded.image)
             resources.metrics.record_inference("depth", resources.depth.last_inference_ms / 1000)
-            body, media_type = _encode_depth(depth_map, depth_format, resources.settings)
+            body, media_type = _encode_depth(
+                depth_map, depth_format, resources.settings.exr_mantissa_bits
+            )
             headers = {"X-Depth-Unit": "metres along the ray; 0 = invalid"}
             if decoded.notes:
                 headers["X-Input-Notes"] = "; ".join(decoded.notes)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from service import plots, poses, preprocess, rotation
+from service import plots, poses, rotation
 from service.datasets import real_panoramas, split_real
 from service.progress import progress
 from service.refine import refine_upright
@@ -130,18 +130,13 @@ def evaluate(args: argparse.Namespace) -> dict:
             current = (i, poses.load_rgb_panorama(paths[i][0]))
         v = lattice[i, k]
         tilted = poses.tilt(current[1], v)
-        model_inputs = {}  # input size -> the tilted image resized once for the models of it
         truth.append(v)
         kinds.append(paths[i][1])
         estimates = {}  # (model, augment) -> the CNN's vector, shared by the variants
         for variant in variants:
             key = (variant.model, variant.augment)
             if key not in estimates:
-                estimator = estimators[variant.model]
-                hw = estimator.input_hw
-                if hw not in model_inputs:
-                    model_inputs[hw] = preprocess.resize_for_model(tilted, hw)
-                estimates[key] = estimator.estimate(model_inputs[hw], variant.augment).vector
+                estimates[key] = estimators[variant.model].estimate(tilted, variant.augment).vector
             vector = estimates[key]
             if variant.refine:  # the lines are found in the full-size tilted image
                 model_errors[variant.label].append(rotation.angular_error_deg(vector, v))

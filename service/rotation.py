@@ -348,6 +348,15 @@ def _remap(padded: np.ndarray, maps: tuple[np.ndarray, np.ndarray | None], flag:
     return out
 
 
+def _interpolation_flag(interpolation: str) -> int:
+    """OpenCV's flag for an ``Interpolation`` name; ``ValueError`` for any other."""
+    if interpolation not in _CV2_INTERPOLATION:
+        raise ValueError(
+            f"interpolation must be one of {sorted(_CV2_INTERPOLATION)}. Got {interpolation!r}."
+        )
+    return _CV2_INTERPOLATION[interpolation]
+
+
 def _sample_blocks(
     rotation: np.ndarray,
     in_hw: tuple[int, int],
@@ -407,10 +416,7 @@ def rotate(
     """
     check_equirect(image)
     rotation = _check_rotation(rotation)
-    if interpolation not in _CV2_INTERPOLATION:
-        raise ValueError(
-            f"interpolation must be one of {sorted(_CV2_INTERPOLATION)}. Got {interpolation!r}."
-        )
+    flag = _interpolation_flag(interpolation)
     out_h, out_w = _out_shape(image, out_hw)
     if (out_h, out_w) == image.shape[:2]:
         shift = yaw_shift_columns(rotation, image.shape[1])
@@ -423,7 +429,7 @@ def rotate(
         image.shape[:2],
         (out_h, out_w),
         pad,
-        _CV2_INTERPOLATION[interpolation],
+        flag,
     )
     if image.dtype == np.float32 and interpolation in ("bicubic", "lanczos"):
         np.clip(out, image.min(), image.max(), out=out)
@@ -551,10 +557,7 @@ def perspective_view(
     across the seam and the poles like ``rotate``.
     """
     check_equirect(image)
-    if interpolation not in _CV2_INTERPOLATION:
-        raise ValueError(
-            f"interpolation must be one of {sorted(_CV2_INTERPOLATION)}. Got {interpolation!r}."
-        )
+    flag = _interpolation_flag(interpolation)
     pad = _KERNEL_REACH[interpolation]
     maps = perspective_map(rotation, fov_deg, out_hw, image.shape[:2], pad)
-    return _remap(pad_for_sampling(image, pad), maps, _CV2_INTERPOLATION[interpolation])
+    return _remap(pad_for_sampling(image, pad), maps, flag)
