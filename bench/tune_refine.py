@@ -5,10 +5,10 @@ Tilts every panorama of ``--split`` (default: train) to ``--poses`` Fibonacci po
 augmentation, detects the line segments once per sample, then refines with every gate of
 ``--gates`` (the search radius around the CNN's vector, degrees). Prints, per gate, the share
 under 5 degrees, the share made worse by more than 2 degrees than the CNN, and the share
-refined. The default in ``service.refine`` is the gate chosen from this table.
-``--synthetic N`` uses N held-out synthetic rooms (seeds from 2,000,000, disjoint from training
-and from eval-depth's) instead, one pose each with pitch in [-90, 90] and roll in [-180, 180]
-as in eval-depth.
+refined. The README says how this table and the validation split set the default gate.
+``--synthetic N`` uses N synthetic rooms that the upright model never saw (seeds from
+2,000,000; its training scenes start at 1,000,000, eval-depth's at 4,000,000) instead, one
+pose each with pitch in [-90, 90] and roll in [-180, 180] as in eval-depth.
 
     python bench/tune_refine.py --images ../shared/data/panoramas --poses 20
     python bench/tune_refine.py --synthetic 100
