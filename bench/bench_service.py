@@ -4,7 +4,8 @@
 - /pipeline on a 2048x1024 JPEG: p50 with one client; throughput with 1 and 4 clients;
 - memory: 16 concurrent 8192x4096 JPEG uploads to /upright; peak RSS of the server (VmHWM);
 - the depth EXR of that 2048x1024 input (exact, from /depth?format=npy): size and ZIP writing
-  time with every mantissa bit and with the service's ``exr_mantissa_bits``.
+  time with every mantissa bit and with the service's ``exr_mantissa_bits``, at OpenEXR's
+  default zlib level and at the service's ``exr_zip_level``.
 
     python bench/bench_service.py [--requests 20]
 """
@@ -73,8 +74,11 @@ async def burst(url: str, body: bytes, count: int) -> list[int]:
         return [r.status_code for r in await asyncio.gather(*calls)]
 
 
-def exr_costs(depth: np.ndarray, bits: int, repeats: int = 10) -> tuple[float, float]:
-    """(MB, median ms) of ``imageio.encode_depth_exr(depth, bits)``."""
+def exr_costs(
+    depth: np.ndarray, bits: int, zip_level: int, repeats: int = 10
+) -> tuple[float, float]:
+    """(MB, median ms) of ``imageio.encode_depth_exr(depth, bits)`` at ``zip_level``."""
+    imageio.set_exr_zip_level(zip_level)
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -109,9 +113,14 @@ def main() -> None:
         with httpx.Client(base_url=url, timeout=120) as http:
             answer = http.post("/depth?format=npy", files={"image": ("p.jpg", body)})
         depth = np.load(io.BytesIO(answer.raise_for_status().content))
-    for bits in sorted({imageio.FLOAT32_MANTISSA_BITS, Settings().exr_mantissa_bits}):
-        size_mb, ms = exr_costs(depth, bits)
-        print(f"depth EXR 2048x1024, {bits} mantissa bits: {size_mb:.2f} MB, ZIP in {ms:.1f} ms")
+    settings = Settings()
+    for bits in sorted({imageio.FLOAT32_MANTISSA_BITS, settings.exr_mantissa_bits}):
+        for level in sorted({imageio.EXR_DEFAULT_ZIP_LEVEL, settings.exr_zip_level}):
+            size_mb, ms = exr_costs(depth, bits, level)
+            print(
+                f"depth EXR 2048x1024, {bits} mantissa bits, zip level {level}: "
+                f"{size_mb:.2f} MB in {ms:.1f} ms"
+            )
     with running_server(env) as (url, pid):
         big = panorama_jpeg(4096)
         statuses = asyncio.run(burst(url, big, 16))

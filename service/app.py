@@ -21,7 +21,7 @@ from fastapi.responses import JSONResponse, PlainTextResponse, Response
 from service import __version__, errors, imageio, rotation
 from service.decode import DecodedImage, check_size, decode_upload
 from service.depth import DepthEstimator
-from service.metrics import Metrics
+from service.metrics import Metrics, RequestMetricsMiddleware
 from service.pipeline import UprightResult, estimate_upright, run_pipeline
 from service.pool import InferencePool
 from service.schemas import (
@@ -78,6 +78,7 @@ def load_resources(settings: Settings) -> Resources:
         )
     except ValueError as exc:
         raise RuntimeError(f"upright360 cannot start: {exc}") from exc
+    imageio.set_exr_zip_level(settings.exr_zip_level)
     warm = np.zeros((64, 128, 3), np.uint8)
     for estimator in estimators.values():
         estimator.estimate(warm)
@@ -184,16 +185,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_exception_handler(RequestValidationError, errors.validation_error_handler)
     app.add_exception_handler(Exception, errors.unexpected_error_handler)
 
-    @app.middleware("http")
-    async def record_metrics(request: Request, call_next):
-        start = time.perf_counter()
-        response = await call_next(request)
-        resources = getattr(request.app.state, "resources", None)
-        if resources is not None:
-            resources.metrics.record_request(
-                request.url.path, response.status_code, time.perf_counter() - start
-            )
-        return response
+    def current_metrics() -> Metrics | None:
+        resources = getattr(app.state, "resources", None)
+        return None if resources is None else resources.metrics
+
+    app.add_middleware(RequestMetricsMiddleware, metrics=current_metrics)
 
     def resources_of(request: Request) -> Resources:
         resources = getattr(request.app.state, "resources", None)

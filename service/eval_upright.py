@@ -19,8 +19,9 @@ import numpy as np
 
 from service import plots, poses, rotation
 from service.datasets import real_panoramas, split_real
+from service.pipeline import refine_estimate
 from service.progress import progress
-from service.refine import refine_upright
+from service.refine import detect_segments
 from service.upright import DEFAULT_MODELS_DIR, UprightEstimator
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
@@ -138,9 +139,10 @@ def evaluate(args: argparse.Namespace) -> dict:
             if key not in estimates:
                 estimates[key] = estimators[variant.model].estimate(tilted, variant.augment).vector
             vector = estimates[key]
-            if variant.refine:  # the lines are found in the full-size tilted image
+            if variant.refine:  # as the service does; lines from the full-size tilted image
                 model_errors[variant.label].append(rotation.angular_error_deg(vector, v))
-                vector = refine_upright(tilted, vector).vector
+                model = estimators[variant.model]
+                vector = refine_estimate(tilted, vector, model, detect_segments(tilted)).vector
             errors[variant.label].append(rotation.angular_error_deg(vector, v))
     truth_arr, kinds_arr = np.array(truth), np.array(kinds)
     results = {

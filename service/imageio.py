@@ -8,6 +8,7 @@ order is RGB(A) everywhere in this project (OpenCV's BGR stays inside this modul
 
 from __future__ import annotations
 
+import ctypes
 import io
 from pathlib import Path
 
@@ -91,6 +92,27 @@ def round_mantissa(values: np.ndarray, bits: int) -> np.ndarray:
     pattern = np.ascontiguousarray(values, np.float32).view(np.uint32)
     rounded = (pattern + np.uint32(1 << (drop - 1))) & np.uint32((0xFFFFFFFF << drop) & 0xFFFFFFFF)
     return rounded.view(np.float32)
+
+
+EXR_DEFAULT_ZIP_LEVEL = 4  # OpenEXR's own default zlib level
+
+
+def set_exr_zip_level(level: int) -> None:
+    """Process-wide zlib level, 1 (fastest) .. 9 (smallest), of the ZIP EXR files written after
+    the call (OpenEXR's default is ``EXR_DEFAULT_ZIP_LEVEL``).
+
+    Through OpenEXR's C API (``exr_set_default_zip_compression_level``, exported by the Python
+    binding's extension module, which does not wrap it); the files stay standard ZIP EXR.
+    """
+    if not 1 <= level <= 9:
+        raise ValueError(f"zip level must be in [1, 9]. Got {level}.")
+    try:
+        setter = ctypes.CDLL(OpenEXR.__file__).exr_set_default_zip_compression_level
+    except (OSError, AttributeError) as exc:
+        raise RuntimeError(f"this OpenEXR build cannot set the zip level: {exc}") from exc
+    setter.argtypes = [ctypes.c_int]
+    setter.restype = None
+    setter(level)
 
 
 def encode_depth_exr(depth: np.ndarray, mantissa_bits: int = FLOAT32_MANTISSA_BITS) -> bytes:

@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import threading
+import time
 from collections import defaultdict
+from collections.abc import Callable
+
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 LATENCY_BUCKETS_S = (0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0)
 
@@ -70,6 +74,39 @@ class Metrics:
                 f"upright360_rejected_total {self.rejected}",
             ]
         return "\n".join(lines) + "\n"
+
+
+class RequestMetricsMiddleware:
+    """ASGI middleware that records every HTTP request's path, status and seconds until its
+    response was sent, in the ``Metrics`` that ``metrics()`` returns (None: not ready yet).
+
+    Pure ASGI: the response passes through untouched (Starlette's ``BaseHTTPMiddleware``
+    re-streams every body, which costs CPU on multi-megabyte depth answers).
+    """
+
+    def __init__(self, app: ASGIApp, metrics: Callable[[], Metrics | None]) -> None:
+        self.app = app
+        self.metrics = metrics
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        start = time.perf_counter()
+        status = 500  # what the server answers if the app raises before responding
+
+        async def send_and_note_status(message: Message) -> None:
+            nonlocal status
+            if message["type"] == "http.response.start":
+                status = message["status"]
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_and_note_status)
+        finally:
+            metrics = self.metrics()
+            if metrics is not None:
+                metrics.record_request(scope["path"], status, time.perf_counter() - start)
 
 
 def _histogram(name: str, label: str, data: dict[str, Histogram], help_text: str) -> list[str]:

@@ -8,6 +8,8 @@ de-rotated with the core's depth-safe resampling in a single resampling step.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -17,10 +19,13 @@ import numpy as np
 
 from service import rotation
 from service.depth import DepthEstimator, resample_depth
-from service.refine import Refinement, detect_segments, refine_upright
+from service.refine import LineSegments, Refinement, detect_segments, refine_upright
 from service.upright import UprightEstimate, UprightEstimator
 
 _line_pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="upright360-lines")
+WIDE_GATE_DEG = 45.0  # the search radius of ``refine_estimate`` when the usual gate finds nothing
+CHECKED_CORRECTION_DEG = 20.0  # larger corrections of the CNN's vector are checked by the CNN
+UPRIGHT_CHECK_DEG = 45.0  # ... which must see the aligned image nearer upright than horizontal
 
 
 @dataclass(frozen=True)
@@ -38,6 +43,51 @@ class UprightResult:
     refine_ms: float
 
 
+def refine_estimate(
+    image: np.ndarray, v0: np.ndarray, model: UprightEstimator, segments: LineSegments
+) -> Refinement:
+    """The CNN's vector ``v0`` sharpened by the vertical vanishing point of ``segments``.
+
+    First ``refine_upright`` with its usual gate (30 degrees). When that keeps v0, the CNN
+    may be further off than the gate: the vertical is searched within ``WIDE_GATE_DEG`` of
+    v0, and accepted only with the line evidence of ``refine_upright`` and strong Manhattan
+    support (``refine.manhattan_axes``: a room frame, not a chance intersection). A frame
+    axis that far from v0 can be a horizontal one (when the CNN is very far off), so any
+    vertical more than ``CHECKED_CORRECTION_DEG`` from v0 must convince the CNN too: on the
+    panorama aligned with it (rotated at the model's input size, one view) the CNN's tilt
+    must be under ``UPRIGHT_CHECK_DEG``, nearer upright than lying on its side. Otherwise v0
+    is kept. ``Refinement.reason`` says which of these answered.
+    """
+    candidate = refine_upright(image, v0, segments=segments)
+    if not candidate.refined:
+        wide = refine_upright(
+            image,
+            v0,
+            max_deviation_deg=WIDE_GATE_DEG,
+            min_support_share=math.inf,  # only Manhattan evidence passes
+            segments=segments,
+        )
+        if not wide.refined:
+            return candidate
+        candidate = wide
+    if candidate.correction_deg <= CHECKED_CORRECTION_DEG:
+        return candidate
+    aligned = rotation.rotate(model.model_input(image), rotation.align_rotation(candidate.vector))
+    seen_tilt = rotation.tilt_deg(model.estimate(aligned, augment=False).vector)
+    moved = f"{candidate.correction_deg:.0f} degrees from the CNN's vector"
+    if seen_tilt >= UPRIGHT_CHECK_DEG:
+        return dataclasses.replace(
+            candidate,
+            vector=rotation.as_unit_vector(v0),
+            refined=False,
+            reason=f"a vertical {moved}, but the CNN sees the image aligned with it "
+            f"{seen_tilt:.0f} degrees from upright",
+        )
+    return dataclasses.replace(
+        candidate, reason=f"refined {moved}; the CNN sees the result {seen_tilt:.0f} degrees tilted"
+    )
+
+
 def estimate_upright(
     image: np.ndarray, model: UprightEstimator, augment: bool = True, refine: bool = True
 ) -> UprightResult:
@@ -52,7 +102,7 @@ def estimate_upright(
     segments = _line_pool.submit(detect_segments, image)
     estimate = model.estimate(image, augment=augment)
     start = time.perf_counter()
-    refinement = refine_upright(image, estimate.vector, segments=segments.result())
+    refinement = refine_estimate(image, estimate.vector, model, segments.result())
     refine_ms = (time.perf_counter() - start) * 1000.0
     confidence = estimate.confidence
     if refinement.refined:

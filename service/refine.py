@@ -20,14 +20,19 @@ vector, so the line segments of the panorama pin it down to a fraction of a degr
 3. The result is accepted only with enough inliers (count and total length) whose directions
    cover enough azimuth sectors around v on enough distinct great circles (one long floor
    seam split into many segments counts once), holding a large enough share of the long
-   segments near v0 (accidental intersections of unrelated segments do not), and within the
-   gate of v0; otherwise v0 is returned. The sign always follows v0.
+   segments near v0 (accidental intersections of unrelated segments do not) or, failing that
+   share, with strong Manhattan evidence (``manhattan_axes``: many segments through the two
+   horizontal vanishing points of a frame with that vertical, as in a room whose long floor
+   and ceiling edges outnumber its vertical ones), and within the gate of v0; otherwise v0 is
+   returned. The sign always follows v0.
 
 Contract: ``refine_upright(...).vector`` is v0 (normalised) when ``refined`` is False, and
 otherwise within ``max_deviation_deg`` of v0. A v0 that is far off can be "refined" onto a
 different line family (e.g. a horizontal vanishing point) only if that family lies within the
 gate of v0; refinement sharpens a prior, it does not replace it. ``bench/tune_refine.py``
-compares gates; the README says why the default stays at 30 degrees.
+compares gates; the README says why the default stays at 30 degrees. The service calls this
+through ``service.pipeline.refine_estimate``, which searches a wider gate when this one finds
+nothing and lets the CNN confirm large corrections.
 
 Frame and units: the rotation core's (``service/rotation.py``, ``CONVENTIONS.md``); vectors
 are unit 3-vectors in the input panorama's frame, angles are degrees unless a name says
@@ -91,7 +96,8 @@ class Refinement:
     long gated segments (>= ``LONG_SEGMENT_DEG``, within the gate of v0) that are inliers;
     ``lines``: the distinct great circles among the inliers (occupied ``LINE_BIN_DEG`` bins of
     their azimuth about the vertical, modulo 180 degrees), so that one long line split into
-    many segments (a floor-tile seam through the nadir, say) counts once.
+    many segments (a floor-tile seam through the nadir, say) counts once;
+    ``manhattan_deg``: the Manhattan support of the candidate (``manhattan_axes``; 0 if none).
     """
 
     vector: np.ndarray
@@ -104,6 +110,7 @@ class Refinement:
     correction_deg: float = math.nan
     support_share: float = 0.0
     lines: int = 0
+    manhattan_deg: float = 0.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -291,6 +298,7 @@ def refine_upright(
     min_sectors: int = 3,
     min_support_share: float = 0.35,
     min_lines: int = 12,
+    min_manhattan_deg: float = 500.0,
     segments: LineSegments | None = None,
 ) -> Refinement:
     """Sharpen the learned up vector ``v0`` with the panorama's vertical vanishing point.
@@ -303,7 +311,8 @@ def refine_upright(
     distinct great circles (``distinct_lines``), and only if at least
     ``min_support_share`` of the long segments within the gate of v0 are inliers (accidental
     intersections of unrelated segments have little support among long segments, a true
-    vanishing point has a large share; see ``Refinement.support_share``); otherwise v0 is kept
+    vanishing point has a large share; see ``Refinement.support_share``) or the candidate's
+    Manhattan support (``manhattan_axes``) is at least ``min_manhattan_deg``; otherwise v0 is kept
     (normalised), ``refined`` is False and ``reason`` says why. The result always has a
     positive dot product with v0 and, when refined, lies within ``max_deviation_deg`` of it.
     ``segments`` may pass ``detect_segments(image)`` computed before (``image`` may then be
@@ -331,6 +340,7 @@ def refine_upright(
             float(evidence.get("correction", math.nan)),
             float(evidence.get("share", 0.0)),
             int(evidence.get("lines", 0)),
+            float(evidence.get("manhattan", 0.0)),
         )
 
     if len(normals) < max(3, min_inliers):
@@ -351,6 +361,7 @@ def refine_upright(
     share = float(np.count_nonzero(inlier & long) / max(1, np.count_nonzero(long)))
     lines = distinct_lines(mids[inlier], v)
     correction = float(rc.angular_error_deg(v, v0))
+    axes = manhattan_axes(segments, v)
     evidence = {
         "inliers": count,
         "coverage": coverage,
@@ -359,6 +370,7 @@ def refine_upright(
         "correction": correction,
         "share": share,
         "lines": lines,
+        "manhattan": 0.0 if axes is None else axes[1],
     }
     if count < min_inliers or math.degrees(length) < min_inlier_length_deg:
         return fallback(
@@ -369,9 +381,11 @@ def refine_upright(
         return fallback(f"vertical lines cover {coverage} of 8 azimuth sectors", **evidence)
     if lines < min_lines:
         return fallback(f"inliers lie on only {lines} distinct great circles", **evidence)
-    if share < min_support_share:
+    if share < min_support_share and evidence["manhattan"] < min_manhattan_deg:
         return fallback(
-            f"vertical lines are {share:.0%} of the long segments near the prior", **evidence
+            f"vertical lines are {share:.0%} of the long segments near the prior, and "
+            f"{evidence['manhattan']:.0f} degrees of segments meet at horizontal vanishing points",
+            **evidence,
         )
     if correction > max_deviation_deg:
         return fallback(f"vertical {correction:.1f} degrees from the prior", **evidence)
@@ -386,6 +400,7 @@ def refine_upright(
         correction,
         share,
         lines,
+        evidence["manhattan"],
     )
 
 
@@ -394,29 +409,20 @@ def refine_upright(
 # --------------------------------------------------------------------------------------------
 
 
-def manhattan_yaw(
-    image: np.ndarray,
-    v: np.ndarray | list[float] | tuple[float, ...],
-    segments: LineSegments | None = None,
-    min_support_deg: float = 60.0,
-) -> float | None:
-    """Longitude in degrees, in [-45, 45), of a horizontal room axis in the aligned panorama.
+def manhattan_axes(
+    segments: LineSegments, v: np.ndarray | list[float] | tuple[float, ...]
+) -> tuple[float, float] | None:
+    """(yaw, support) of the horizontal room axes of a panorama whose up vector is ``v``.
 
-    ``v``: the (refined) up vector of ``image``. The aligned panorama is
-    ``rotate(image, align_rotation(v))``; its room axes (the horizontal vanishing points of a
-    Manhattan scene) lie at longitudes yaw + k * 90 degrees, so
-    ``rotate(aligned, yaw_matrix(radians(yaw)))`` faces a wall. Each non-vertical segment
-    votes for the horizontal direction its great circle passes through (weighted by length
-    and by how steep the great circle is); the dominant direction modulo 90 degrees is found
-    on a histogram and polished by a weighted circular mean. None when fewer than
-    ``min_support_deg`` degrees of segment length agree within 1 degree.
+    In the aligned panorama ``rotate(image, align_rotation(v))`` the horizontal vanishing
+    points of a Manhattan scene lie at longitudes yaw + k * 90 degrees; yaw is in [-45, 45).
+    Each non-vertical segment votes for the horizontal direction its great circle passes
+    through (weighted by length and by how steep the great circle is); the dominant direction
+    modulo 90 degrees is found on a histogram and polished by a weighted circular mean.
+    ``support``: the total angular length, degrees, of the segments whose great circles pass
+    within 1 degree of one of the axes. None when no segment votes.
     """
-    v = rc.as_unit_vector(v)
-    if segments is None:
-        if image is None:
-            raise ValueError("refine_upright needs the image or its segments")
-        segments = detect_segments(image)
-    n = segments.normals @ rc.align_rotation(v).T  # normals in the aligned frame
+    n = segments.normals @ rc.align_rotation(rc.as_unit_vector(v)).T  # the aligned frame
     horizontal = np.hypot(n[:, 0], n[:, 1])
     keep = (np.abs(n[:, 2]) > math.sin(math.radians(5.0))) & (horizontal > 0.2)
     if not np.any(keep):
@@ -436,11 +442,30 @@ def manhattan_yaw(
         if not np.any(near):
             return None
         peak = peak + float(np.angle(np.sum(weights[near] * np.exp(1j * delta[near]))))
-    support = math.degrees(float(lengths[near].sum()))
-    if support < min_support_deg:
-        return None
     yaw = -math.degrees(peak / 4.0)  # longitude of (cos t, sin t, 0) is -t
-    return float((yaw + 45.0) % 90.0 - 45.0)
+    return float((yaw + 45.0) % 90.0 - 45.0), math.degrees(float(lengths[near].sum()))
+
+
+def manhattan_yaw(
+    image: np.ndarray | None,
+    v: np.ndarray | list[float] | tuple[float, ...],
+    segments: LineSegments | None = None,
+    min_support_deg: float = 60.0,
+) -> float | None:
+    """Longitude in degrees, in [-45, 45), of a horizontal room axis in the aligned panorama.
+
+    ``v``: the (refined) up vector of ``image``; ``rotate(aligned, yaw_matrix(radians(yaw)))``
+    faces a wall (see ``manhattan_axes``, on ``segments`` or the image's own). None when fewer
+    than ``min_support_deg`` degrees of segment length agree within 1 degree.
+    """
+    if segments is None:
+        if image is None:
+            raise ValueError("manhattan_yaw needs the image or its segments")
+        segments = detect_segments(image)
+    axes = manhattan_axes(segments, v)
+    if axes is None or axes[1] < min_support_deg:
+        return None
+    return axes[0]
 
 
 __all__ = [
@@ -450,6 +475,7 @@ __all__ = [
     "detect_segments",
     "distinct_lines",
     "line_confidence",
+    "manhattan_axes",
     "manhattan_yaw",
     "refine_upright",
     "view_rotations",

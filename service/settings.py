@@ -42,6 +42,13 @@ class Settings(BaseSettings):
         description="mantissa bits kept in depth EXR answers (23: exact float32; 12: relative "
         "precision 1.2e-4, 0.6 mm at 5 m, and a 4x smaller file)",
     )
+    exr_zip_level: int = Field(
+        1,
+        ge=1,
+        le=9,
+        description="zlib level of depth EXR answers (1: fastest; OpenEXR's default 4 writes a "
+        "2048x1024 depth about 25 ms slower for a 20% smaller file, bench/bench_service.py)",
+    )
     inference_workers: int = Field(3, description="requests computed at the same time")
     max_queue: int = Field(16, description="requests waiting beyond the workers before 503")
     retry_after_s: int = Field(2, description="Retry-After of a 503 when the queue is full")

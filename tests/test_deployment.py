@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 
 import yaml
 
@@ -46,3 +49,24 @@ def test_dockerfile_runs_the_readme_commands_as_non_root():
     assert any(line.startswith("USER ") and "root" not in line for line in lines)
     assert "HEALTHCHECK" in text and "/readyz" in text
     assert "COPY models ./models" in text
+
+
+def _threads_after_import(code: str, env: dict[str, str]) -> int:
+    out = subprocess.run(
+        [sys.executable, "-c", f"{code}; import os; print(len(os.listdir('/proc/self/task')))"],
+        env=env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return int(out.stdout.strip())
+
+
+def test_importing_the_service_first_keeps_openblas_to_one_thread():
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    # numpy's OpenBLAS starts its worker threads when numpy loads; after the service, none
+    assert _threads_after_import("import service, numpy", env) == 1
+    # a value the operator set is kept
+    explicit = _threads_after_import("import service, numpy", {**env, "OPENBLAS_NUM_THREADS": "2"})
+    assert explicit == min(2, os.cpu_count() or 1)

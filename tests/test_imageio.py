@@ -47,6 +47,25 @@ def test_rounded_mantissa_is_within_half_a_step_and_compresses(bits):
     np.testing.assert_array_equal(imageio.decode_depth_exr(small), rounded)
 
 
+def test_zip_level_trades_size_for_speed_and_stays_exact():
+    rows, cols = np.mgrid[0:512, 0:1024]
+    depth = (2.0 + np.sin(rows / 30.0) * np.cos(cols / 45.0) + rows / 400.0).astype(np.float32)
+    depth = imageio.round_mantissa(depth, 12)
+    sizes = {}
+    try:
+        for level in (1, 9):
+            imageio.set_exr_zip_level(level)
+            data = imageio.encode_depth_exr(depth)
+            np.testing.assert_array_equal(imageio.decode_depth_exr(data), depth)
+            sizes[level] = len(data)
+    finally:
+        imageio.set_exr_zip_level(imageio.EXR_DEFAULT_ZIP_LEVEL)
+    assert sizes[9] < 0.95 * sizes[1]
+    for level in (0, 10):
+        with pytest.raises(ValueError, match="zip level"):
+            imageio.set_exr_zip_level(level)
+
+
 def test_full_mantissa_and_bad_bit_counts():
     depth = np.array([[1.0, 1.0000001, 3.3]], np.float32)
     np.testing.assert_array_equal(imageio.round_mantissa(depth, 23), depth)

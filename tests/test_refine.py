@@ -12,13 +12,17 @@ import pytest
 
 from service import rotation as rc
 from service import synthetic
+from service.pipeline import refine_estimate
 from service.refine import (
     azimuth_sectors,
     detect_segments,
     distinct_lines,
+    manhattan_axes,
     manhattan_yaw,
     refine_upright,
 )
+from service.upright import UprightEstimator
+from tests.conftest import MODELS
 
 # seed -> true up vector of the tilted room (seeds 0..3: box, box, L-shaped, box)
 TILTS = {
@@ -233,3 +237,64 @@ def test_manhattan_yaw_faces_a_wall():
     turned = rc.yaw_matrix(math.radians(yaw)) @ wall
     assert np.abs(turned).max() > math.cos(math.radians(0.5))
     assert manhattan_yaw(lineless_images()["noise"], [0.0, 0.0, 1.0]) is None
+
+
+def test_manhattan_evidence_accepts_a_vertical_outnumbered_by_horizontal_edges():
+    # a room whose long floor and ceiling edges outnumber its vertical ones near the prior:
+    # too small a support share on its own, but the horizontal vanishing points of a frame
+    # with that vertical gather thousands of degrees of segments
+    v = rc.pitch_roll_to_vector(-35.45, -79.77)
+    room = tilted(synthetic.generate(2_000_005, 512, kind="indoor").rgb, v)
+    v0 = perturb(v, 10.0)
+    result = refine_upright(room, v0)
+    assert result.refined and rc.angular_error_deg(result.vector, v) < 0.3
+    assert result.support_share < 0.35 and result.manhattan_deg >= 500.0
+    strict = refine_upright(room, v0, min_manhattan_deg=math.inf)
+    assert not strict.refined and "horizontal vanishing points" in strict.reason
+    np.testing.assert_allclose(strict.vector, v0 / np.linalg.norm(v0))
+
+
+def test_manhattan_support_is_large_only_at_a_room_frame():
+    segments = detect_segments(tilted_room(0))
+    _yaw, support = manhattan_axes(segments, TILTS[0])
+    assert support > 800.0
+    # a wrong vertical (15 degrees off) breaks the frame: far less meets at its horizon axes
+    assert manhattan_axes(segments, perturb(TILTS[0], 15.0))[1] < support / 3
+    # scenes without a room (noise, clouds, a tiled floor) stay below the refinement's 500
+    for name, image in lineless_images().items():
+        axes = manhattan_axes(detect_segments(image), [0.0, 0.0, 1.0])
+        assert axes is None or axes[1] < 500.0, name
+
+
+@functools.cache
+def shipped_vectorup() -> UprightEstimator:
+    return UprightEstimator.from_models_dir(MODELS, "upright", threads=1)
+
+
+def test_a_prior_beyond_the_gate_is_refined_through_the_room_frame():
+    # the CNN 38 degrees off: outside refine_upright's 30-degree gate, inside the wide search
+    v = TILTS[0]
+    image = tilted_room(0)
+    v0 = perturb(v, 38.0, towards=1.0)
+    segments = detect_segments(image)
+    assert not refine_upright(None, v0, segments=segments).refined
+    result = refine_estimate(image, v0, shipped_vectorup(), segments)
+    assert result.refined and rc.angular_error_deg(result.vector, v) < 0.5
+    assert "the CNN sees the result" in result.reason
+    assert result.manhattan_deg >= 500.0
+
+
+def test_a_horizontal_room_axis_near_the_prior_is_refused_by_the_cnn():
+    # the prior 35 degrees from a horizontal room axis (55 from the true vertical): the wide
+    # search finds that axis, and the CNN, shown the image aligned with it, says "on its side"
+    image = tilted_room(0)
+    up_to_image = rc.align_rotation(TILTS[0]).T
+    axis_lon = math.radians(wall_yaw(0))
+    v0 = up_to_image @ rc.lonlat_to_direction(axis_lon, math.radians(35.0))
+    horizontal_axis = up_to_image @ rc.lonlat_to_direction(axis_lon, 0.0)
+    segments = detect_segments(image)
+    wide = refine_upright(None, v0, max_deviation_deg=45.0, segments=segments)
+    assert wide.refined and rc.angular_error_deg(wide.vector, horizontal_axis) < 1.0
+    result = refine_estimate(image, v0, shipped_vectorup(), segments)
+    assert not result.refined and "from upright" in result.reason
+    np.testing.assert_allclose(result.vector, v0 / np.linalg.norm(v0))

@@ -150,7 +150,8 @@ def test_server_survives_and_reports(client, room):
     assert client.get("/readyz").json() == {"status": "ready"}
     assert client.upright(tilted_jpeg(room, rc.UP)).tilt_deg < 10
     metrics = client.get("/metrics").text
-    assert 'upright360_requests_total{path="/upright",status="200"}' in metrics
+    for status in (200, 413, 415, 422):  # error answers are counted with their status too
+        assert f'upright360_requests_total{{path="/upright",status="{status}"}}' in metrics
     assert 'upright360_inference_seconds_count{model="vectorup"}' in metrics
     models = client.get("/models").json()
     shipped = json.loads((MODELS / "upright.json").read_text())
