@@ -1,13 +1,14 @@
 """Service latency, throughput and memory, against a real ``upright360 serve`` on loopback.
 
 - /upright on a 2048x1024 JPEG: p50 / p90 latency with one client (TTA on, the default);
-- /pipeline on a 2048x1024 JPEG: p50 with one client; throughput with 1 and 4 clients;
+- /pipeline on a 2048x1024 JPEG: p50 with one client; throughput with 1 and 4 clients (12
+  requests from one client, then 6 from each of 4, repeated ``--rounds`` times; medians);
 - memory: 16 concurrent 8192x4096 JPEG uploads to /upright; peak RSS of the server (VmHWM);
 - the depth EXR of that 2048x1024 input (exact, from /depth?format=npy): size and ZIP writing
   time with every mantissa bit and with the service's ``exr_mantissa_bits``, at OpenEXR's
   default zlib level and at the service's ``exr_zip_level``.
 
-    python bench/bench_service.py [--requests 20]
+    python bench/bench_service.py [--requests 20] [--rounds 5]
 """
 
 from __future__ import annotations
@@ -89,7 +90,8 @@ def exr_costs(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--requests", type=int, default=20)
+    parser.add_argument("--requests", type=int, default=20, help="latency samples per path")
+    parser.add_argument("--rounds", type=int, default=5, help="throughput rounds (1, 4 clients)")
     args = parser.parse_args()
     body = panorama_jpeg(1024)
     env = {"UPRIGHT360_MODELS_DIR": str(ROOT / "models")}
@@ -104,11 +106,15 @@ def main() -> None:
             f"/pipeline 2048x1024 JPEG, 1 client: p50 {statistics.median(pipe):7.1f} ms  "
             f"p90 {np.percentile(pipe, 90):7.1f} ms"
         )
-        one = asyncio.run(throughput(url, "/pipeline", body, 1, 8))
-        four = asyncio.run(throughput(url, "/pipeline", body, 4, 4))
+        ones, fours = [], []
+        for _ in range(args.rounds):  # alternating, so that a drift of the machine hits both
+            ones.append(asyncio.run(throughput(url, "/pipeline", body, 1, 12)))
+            fours.append(asyncio.run(throughput(url, "/pipeline", body, 4, 6)))
+        one, four = statistics.median(ones), statistics.median(fours)
         print(
-            f"/pipeline throughput: 1 client {one:.2f} req/s, 4 clients {four:.2f} req/s "
-            f"({four / one:.2f}x)"
+            f"/pipeline throughput, median of {args.rounds} rounds: 1 client {one:.2f} req/s, "
+            f"4 clients {four:.2f} req/s ({four / one:.2f}x); rounds "
+            + ", ".join(f"{a:.2f}/{b:.2f}" for a, b in zip(ones, fours, strict=True))
         )
         with httpx.Client(base_url=url, timeout=120) as http:
             answer = http.post("/depth?format=npy", files={"image": ("p.jpg", body)})
