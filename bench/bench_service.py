@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import io
+import os
 import statistics
 import time
 from pathlib import Path
@@ -36,6 +37,12 @@ def panorama_jpeg(height: int, seed: int = 3) -> bytes:
     room = generate(seed, height=min(height, 512), kind="indoor").rgb
     tilted = rotation.rotate(room, rotation.align_rotation(rotation.pitch_roll_to_vector(20, 30)).T)
     return imageio.encode_image(resize_for_model(tilted, (height, 2 * height)), ".jpg", 90)
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of process ``pid`` so far (all its threads)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def peak_rss_mb(pid: int) -> float:
@@ -106,15 +113,23 @@ def main() -> None:
             f"/pipeline 2048x1024 JPEG, 1 client: p50 {statistics.median(pipe):7.1f} ms  "
             f"p90 {np.percentile(pipe, 90):7.1f} ms"
         )
-        ones, fours = [], []
+        ones, fours, cpu_one, cpu_four = [], [], [], []
         for _ in range(args.rounds):  # alternating, so that a drift of the machine hits both
-            ones.append(asyncio.run(throughput(url, "/pipeline", body, 1, 12)))
-            fours.append(asyncio.run(throughput(url, "/pipeline", body, 4, 6)))
+            for clients, rates, cpus in ((1, ones, cpu_one), (4, fours, cpu_four)):
+                per_client, before = 24 // clients, cpu_seconds(pid)
+                rates.append(asyncio.run(throughput(url, "/pipeline", body, clients, per_client)))
+                cpus.append((cpu_seconds(pid) - before) * 1000 / (per_client * clients))
         one, four = statistics.median(ones), statistics.median(fours)
         print(
             f"/pipeline throughput, median of {args.rounds} rounds: 1 client {one:.2f} req/s, "
             f"4 clients {four:.2f} req/s ({four / one:.2f}x); rounds "
             + ", ".join(f"{a:.2f}/{b:.2f}" for a, b in zip(ones, fours, strict=True))
+        )
+        print(
+            f"/pipeline server CPU per request: 1 client {statistics.median(cpu_one):.0f} ms "
+            f"({statistics.median(cpu_one) * one / 1000:.2f} cores busy), "
+            f"4 clients {statistics.median(cpu_four):.0f} ms "
+            f"({statistics.median(cpu_four) * four / 1000:.2f} cores busy)"
         )
         with httpx.Client(base_url=url, timeout=120) as http:
             answer = http.post("/depth?format=npy", files={"image": ("p.jpg", body)})

@@ -12,6 +12,17 @@ pose each with pitch in [-90, 90] and roll in [-180, 180] as in eval-depth.
 
     python bench/tune_refine.py --images ../shared/data/panoramas --poses 20
     python bench/tune_refine.py --synthetic 100
+
+``--far-priors`` tests the service's whole refinement (``pipeline.refine_estimate``: the gate,
+the wide search and the CNN's check) against priors further off than the CNN usually is: the
+true vector turned by a random angle in 30-45 degrees (beyond the gate; the wide search
+should recover the vertical) and in 50-88 degrees (a horizontal room axis can then lie near
+the prior: corrections over 20 degrees onto it must be refused by the CNN's check, smaller
+ones are not checked and show up as "worse"). ``refine_estimate`` runs the shipped CNN on
+the candidate's aligned image.
+
+    python bench/tune_refine.py --synthetic 120 --far-priors
+    python bench/tune_refine.py --images ../shared/data/panoramas --poses 8 --far-priors
 """
 
 from __future__ import annotations
@@ -24,6 +35,7 @@ import numpy as np
 
 from service import poses, rotation
 from service.eval_upright import image_paths
+from service.pipeline import refine_estimate
 from service.refine import detect_segments, refine_upright
 from service.synthetic import generate
 from service.upright import DEFAULT_MODELS_DIR, UprightEstimator
@@ -57,9 +69,13 @@ def main() -> None:
     parser.add_argument("--gates", type=float, nargs="+", default=[10, 15, 20, 25, 30, 40, 50])
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--models", default=str(DEFAULT_MODELS_DIR))
+    parser.add_argument("--far-priors", action="store_true", help="see the module docstring")
     args = parser.parse_args()
 
     estimator = UprightEstimator.from_models_dir(Path(args.models), "upright")
+    if args.far_priors:
+        far_priors(args, estimator)
+        return
     samples = []  # (truth, kind, CNN vector, segments); the image is only needed for them
     for truth, kind, tilted in tilted_samples(args):  # one full-size image at a time
         v0 = estimator.estimate(tilted).vector
@@ -89,6 +105,46 @@ def main() -> None:
             f"{gate:6.1f} {np.mean(errors < 5):7.1%} {by_kind['indoor']:>9} "
             f"{by_kind['outdoor']:>10} {np.mean(errors > model_errors + 2):8.1%} "
             f"{np.mean([r.refined for r in results]):8.1%}"
+        )
+
+
+FAR_PRIOR_RANGES_DEG = ((30.0, 45.0), (50.0, 88.0))
+
+
+def turned(v: np.ndarray, angle_deg: float, rng: np.random.Generator) -> np.ndarray:
+    """``v`` turned by ``angle_deg`` about a random axis perpendicular to it."""
+    axis = np.cross(v, rng.normal(size=3))
+    return rotation.axis_angle_matrix(axis / np.linalg.norm(axis), np.radians(angle_deg)) @ v
+
+
+def far_priors(args: argparse.Namespace, estimator: UprightEstimator) -> None:
+    """Per prior range: share under 5 degrees (with ``refine_upright``'s gate alone too), share
+    worse than the prior by 2 degrees, share refined."""
+    rng = np.random.default_rng(args.seed + 1)
+    rows = {bounds: [] for bounds in FAR_PRIOR_RANGES_DEG}  # (kind, off, error, refined, gated)
+    for truth, kind, tilted in tilted_samples(args):
+        segments = detect_segments(tilted)
+        for low, high in FAR_PRIOR_RANGES_DEG:
+            off = rng.uniform(low, high)
+            prior = turned(truth, off, rng)
+            result = refine_estimate(tilted, prior, estimator, segments)
+            gated = refine_upright(None, prior, segments=segments).vector
+            error = rotation.angular_error_deg(result.vector, truth)
+            gated_error = rotation.angular_error_deg(gated, truth)
+            rows[(low, high)].append((kind, off, error, result.refined, gated_error))
+    print(
+        f"{'prior off':>10} {'n':>5} {'gate<5':>7} {'<5':>7} {'indoor<5':>9} {'worse>2':>8} "
+        f"{'refined':>8}"
+    )
+    for (low, high), found in rows.items():
+        kinds = np.array([r[0] for r in found])
+        off, errors = np.array([r[1] for r in found]), np.array([r[2] for r in found])
+        indoor = f"{np.mean(errors[kinds == 'indoor'] < 5):.1%}" if "indoor" in kinds else "-"
+        gated = np.array([r[4] for r in found])
+        print(
+            f"{f'{low:.0f}-{high:.0f}':>10} {len(found):>5} {np.mean(gated < 5):7.1%} "
+            f"{np.mean(errors < 5):7.1%} "
+            f"{indoor:>9} {np.mean(errors > off + 2):8.1%} {np.mean([r[3] for r in found]):8.1%}"
         )
 
 

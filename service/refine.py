@@ -52,9 +52,9 @@ from service import rotation as rc
 from service.preprocess import to_rgb8
 
 MAX_HEIGHT = 512  # panoramas are shrunk to at most 1024 x 512 before the views are sampled
-VIEW_SIZE = 288  # pixels, width = height of each pinhole view
+VIEW_SIZE = 256  # pixels, width = height of each view (1.9 pixels per degree at its centre)
 VIEW_FOV_DEG = 100.0
-MIN_SEGMENT_PX = 12.0  # shortest segment kept, in view pixels (about 4 degrees)
+MIN_SEGMENT_PX = 12.0  # shortest segment kept, in view pixels (about 6 degrees at the centre)
 AZIMUTH_SECTORS = 8
 LINE_BIN_DEG = 5.0  # great circles through v closer than this in azimuth count as one line
 
