@@ -2,7 +2,8 @@
 
 - /upright on a 2048x1024 JPEG: p50 / p90 latency with one client (TTA on, the default);
 - /pipeline on a 2048x1024 JPEG: p50 with one client; throughput with 1 and 4 clients (12
-  requests from one client, then 6 from each of 4, repeated ``--rounds`` times; medians);
+  requests from one client, then 6 from each of 4, repeated ``--rounds`` times; medians),
+  with the CPU time per request of the server and of this client process;
 - memory: 16 concurrent 8192x4096 JPEG uploads to /upright; peak RSS of the server (VmHWM);
 - the depth EXR of that 2048x1024 input (exact, from /depth?format=npy): size and ZIP writing
   time with every mantissa bit and with the service's ``exr_mantissa_bits``, at OpenEXR's
@@ -113,12 +114,17 @@ def main() -> None:
             f"/pipeline 2048x1024 JPEG, 1 client: p50 {statistics.median(pipe):7.1f} ms  "
             f"p90 {np.percentile(pipe, 90):7.1f} ms"
         )
-        ones, fours, cpu_one, cpu_four = [], [], [], []
+        ones, fours, cpu_one, cpu_four, client_one, client_four = [], [], [], [], [], []
+        runs = ((1, ones, cpu_one, client_one), (4, fours, cpu_four, client_four))
         for _ in range(args.rounds):  # alternating, so that a drift of the machine hits both
-            for clients, rates, cpus in ((1, ones, cpu_one), (4, fours, cpu_four)):
-                per_client, before = 24 // clients, cpu_seconds(pid)
+            for clients, rates, cpus, client_cpus in runs:
+                per_client = 24 // clients
+                before, client_before = cpu_seconds(pid), cpu_seconds(os.getpid())
                 rates.append(asyncio.run(throughput(url, "/pipeline", body, clients, per_client)))
                 cpus.append((cpu_seconds(pid) - before) * 1000 / (per_client * clients))
+                client_cpus.append(
+                    (cpu_seconds(os.getpid()) - client_before) * 1000 / (per_client * clients)
+                )
         one, four = statistics.median(ones), statistics.median(fours)
         print(
             f"/pipeline throughput, median of {args.rounds} rounds: 1 client {one:.2f} req/s, "
@@ -130,6 +136,12 @@ def main() -> None:
             f"({statistics.median(cpu_one) * one / 1000:.2f} cores busy), "
             f"4 clients {statistics.median(cpu_four):.0f} ms "
             f"({statistics.median(cpu_four) * four / 1000:.2f} cores busy)"
+        )
+        print(
+            f"/pipeline client (this process) CPU per request: 1 client "
+            f"{statistics.median(client_one):.0f} ms, 4 clients "
+            f"{statistics.median(client_four):.0f} ms "
+            f"({statistics.median(client_four) * four / 1000:.2f} cores busy)"
         )
         with httpx.Client(base_url=url, timeout=120) as http:
             answer = http.post("/depth?format=npy", files={"image": ("p.jpg", body)})

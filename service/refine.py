@@ -52,15 +52,17 @@ from service import rotation as rc
 from service.preprocess import to_rgb8
 
 MAX_HEIGHT = 512  # panoramas are shrunk to at most 1024 x 512 before the views are sampled
-VIEW_SIZE = 256  # pixels, width = height of each view (1.9 pixels per degree at its centre)
-VIEW_FOV_DEG = 100.0
+VIEW_SIZE = 216  # pixels, width = height of each view (1.9 pixels per degree at its centre)
+VIEW_FOV_DEG = 90.0
 MIN_SEGMENT_PX = 12.0  # shortest segment kept, in view pixels (about 6 degrees at the centre)
+BORDER_PX = 2.0  # segments along a view's border (both ends this close to it) are dropped
 AZIMUTH_SECTORS = 8
 LINE_BIN_DEG = 5.0  # great circles through v closer than this in azimuth count as one line
 
 _CANDIDATE_SEGMENTS = 48  # the longest gated segments whose pairwise intersections are tried
 _SCORE_TOLERANCE_DEG = 1.5
 _INLIER_DEG = 1.0
+MIN_MANHATTAN_DEG = 500.0  # segment length (degrees) meeting at a room frame's horizon axes
 LONG_SEGMENT_DEG = 12.0  # segments at least this long (angle) count in the support share
 
 
@@ -146,6 +148,20 @@ def _grey(image: np.ndarray) -> np.ndarray:
     return grey
 
 
+def _along_border(lines: np.ndarray, size: int) -> np.ndarray:
+    """Which segments (x1, y1, x2, y2 in view pixels) run along one border of a ``size`` view:
+    both ends within ``BORDER_PX`` of it. There the image gradient is one-sided and LSD places
+    the line up to a pixel off; the neighbouring view, whose centre that border is, sees it."""
+    x, y = lines[:, [0, 2]], lines[:, [1, 3]]
+    far = size - 1 - BORDER_PX
+    return (
+        np.all(x < BORDER_PX, axis=1)
+        | np.all(x > far, axis=1)
+        | np.all(y < BORDER_PX, axis=1)
+        | np.all(y > far, axis=1)
+    )
+
+
 def detect_segments(
     image: np.ndarray,
     view_size: int = VIEW_SIZE,
@@ -158,7 +174,8 @@ def detect_segments(
     and sampled into ten ``view_size`` pinhole views of ``fov_deg`` (``view_rotations``) by
     the rotation core; OpenCV's line segment detector (scale 1, so its coordinates follow the
     pixel-centres-at-integers convention) runs on each and segments shorter than
-    ``min_length_px`` view pixels are dropped. Overlapping views may report a segment twice.
+    ``min_length_px`` view pixels and those along a view's border are dropped. The views overlap
+    (every horizon direction is in two of them), so a segment may be reported twice.
     """
     grey = _grey(image)
     padded = rc.pad_for_sampling(grey, 1)
@@ -172,6 +189,7 @@ def detect_segments(
             continue
         lines = lines.reshape(-1, 4).astype(np.float64)
         keep = np.hypot(lines[:, 2] - lines[:, 0], lines[:, 3] - lines[:, 1]) >= min_length_px
+        keep &= ~_along_border(lines, view_size)
         lines = lines[keep]
         if len(lines) == 0:
             continue
@@ -298,7 +316,7 @@ def refine_upright(
     min_sectors: int = 3,
     min_support_share: float = 0.35,
     min_lines: int = 12,
-    min_manhattan_deg: float = 500.0,
+    min_manhattan_deg: float = MIN_MANHATTAN_DEG,
     segments: LineSegments | None = None,
 ) -> Refinement:
     """Sharpen the learned up vector ``v0`` with the panorama's vertical vanishing point.

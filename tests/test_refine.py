@@ -14,6 +14,7 @@ from service import rotation as rc
 from service import synthetic
 from service.pipeline import refine_estimate
 from service.refine import (
+    MIN_MANHATTAN_DEG,
     azimuth_sectors,
     detect_segments,
     distinct_lines,
@@ -248,7 +249,7 @@ def test_manhattan_evidence_accepts_a_vertical_outnumbered_by_horizontal_edges()
     v0 = perturb(v, 10.0)
     result = refine_upright(room, v0)
     assert result.refined and rc.angular_error_deg(result.vector, v) < 0.3
-    assert result.support_share < 0.35 and result.manhattan_deg >= 500.0
+    assert result.support_share < 0.35 and result.manhattan_deg >= MIN_MANHATTAN_DEG
     strict = refine_upright(room, v0, min_manhattan_deg=math.inf)
     assert not strict.refined and "horizontal vanishing points" in strict.reason
     np.testing.assert_allclose(strict.vector, v0 / np.linalg.norm(v0))
@@ -257,13 +258,13 @@ def test_manhattan_evidence_accepts_a_vertical_outnumbered_by_horizontal_edges()
 def test_manhattan_support_is_large_only_at_a_room_frame():
     segments = detect_segments(tilted_room(0))
     _yaw, support = manhattan_axes(segments, TILTS[0])
-    assert support > 800.0
+    assert support > 1.5 * MIN_MANHATTAN_DEG  # well above the refinement's threshold
     # a wrong vertical (15 degrees off) breaks the frame: far less meets at its horizon axes
     assert manhattan_axes(segments, perturb(TILTS[0], 15.0))[1] < support / 3
-    # scenes without a room (noise, clouds, a tiled floor) stay below the refinement's 500
+    # scenes without a room (noise, clouds, a tiled floor) stay below the refinement's threshold
     for name, image in lineless_images().items():
         axes = manhattan_axes(detect_segments(image), [0.0, 0.0, 1.0])
-        assert axes is None or axes[1] < 500.0, name
+        assert axes is None or axes[1] < MIN_MANHATTAN_DEG, name
 
 
 @functools.cache
@@ -281,7 +282,7 @@ def test_a_prior_beyond_the_gate_is_refined_through_the_room_frame():
     result = refine_estimate(image, v0, shipped_vectorup(), segments)
     assert result.refined and rc.angular_error_deg(result.vector, v) < 0.5
     assert "the CNN sees the result" in result.reason
-    assert result.manhattan_deg >= 500.0
+    assert result.manhattan_deg >= MIN_MANHATTAN_DEG
 
 
 def test_a_horizontal_room_axis_near_the_prior_is_refused_by_the_cnn():
