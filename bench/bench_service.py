@@ -77,6 +77,20 @@ async def throughput(url: str, path: str, body: bytes, clients: int, per_client:
         return clients * per_client / (time.perf_counter() - start)
 
 
+def measured_round(url: str, body: bytes, clients: int, server_pid: int) -> tuple[float, ...]:
+    """(requests/s, server CPU ms per request, this client's CPU ms per request) of 24
+    /pipeline requests from ``clients`` concurrent clients."""
+    per_client = 24 // clients
+    server, client = cpu_seconds(server_pid), cpu_seconds(os.getpid())
+    rate = asyncio.run(throughput(url, "/pipeline", body, clients, per_client))
+    requests = per_client * clients
+    return (
+        rate,
+        (cpu_seconds(server_pid) - server) * 1000 / requests,
+        (cpu_seconds(os.getpid()) - client) * 1000 / requests,
+    )
+
+
 async def burst(url: str, body: bytes, count: int) -> list[int]:
     async with httpx.AsyncClient(base_url=url, timeout=600) as http:
         calls = [http.post("/upright", files={"image": ("big.jpg", body)}) for _ in range(count)]
@@ -114,34 +128,26 @@ def main() -> None:
             f"/pipeline 2048x1024 JPEG, 1 client: p50 {statistics.median(pipe):7.1f} ms  "
             f"p90 {np.percentile(pipe, 90):7.1f} ms"
         )
-        ones, fours, cpu_one, cpu_four, client_one, client_four = [], [], [], [], [], []
-        runs = ((1, ones, cpu_one, client_one), (4, fours, cpu_four, client_four))
+        rounds: dict[int, list[tuple[float, ...]]] = {1: [], 4: []}
         for _ in range(args.rounds):  # alternating, so that a drift of the machine hits both
-            for clients, rates, cpus, client_cpus in runs:
-                per_client = 24 // clients
-                before, client_before = cpu_seconds(pid), cpu_seconds(os.getpid())
-                rates.append(asyncio.run(throughput(url, "/pipeline", body, clients, per_client)))
-                cpus.append((cpu_seconds(pid) - before) * 1000 / (per_client * clients))
-                client_cpus.append(
-                    (cpu_seconds(os.getpid()) - client_before) * 1000 / (per_client * clients)
-                )
-        one, four = statistics.median(ones), statistics.median(fours)
+            for clients, measured in rounds.items():
+                measured.append(measured_round(url, body, clients, pid))
+        (one, cpu_one, client_one), (four, cpu_four, client_four) = (
+            [statistics.median(column) for column in zip(*rounds[c], strict=True)] for c in (1, 4)
+        )
         print(
             f"/pipeline throughput, median of {args.rounds} rounds: 1 client {one:.2f} req/s, "
             f"4 clients {four:.2f} req/s ({four / one:.2f}x); rounds "
-            + ", ".join(f"{a:.2f}/{b:.2f}" for a, b in zip(ones, fours, strict=True))
+            + ", ".join(f"{a[0]:.2f}/{b[0]:.2f}" for a, b in zip(rounds[1], rounds[4], strict=True))
         )
         print(
-            f"/pipeline server CPU per request: 1 client {statistics.median(cpu_one):.0f} ms "
-            f"({statistics.median(cpu_one) * one / 1000:.2f} cores busy), "
-            f"4 clients {statistics.median(cpu_four):.0f} ms "
-            f"({statistics.median(cpu_four) * four / 1000:.2f} cores busy)"
+            f"/pipeline server CPU per request: 1 client {cpu_one:.0f} ms "
+            f"({cpu_one * one / 1000:.2f} cores busy), "
+            f"4 clients {cpu_four:.0f} ms ({cpu_four * four / 1000:.2f} cores busy)"
         )
         print(
-            f"/pipeline client (this process) CPU per request: 1 client "
-            f"{statistics.median(client_one):.0f} ms, 4 clients "
-            f"{statistics.median(client_four):.0f} ms "
-            f"({statistics.median(client_four) * four / 1000:.2f} cores busy)"
+            f"/pipeline client (this process) CPU per request: 1 client {client_one:.0f} ms, "
+            f"4 clients {client_four:.0f} ms ({client_four * four / 1000:.2f} cores busy)"
         )
         with httpx.Client(base_url=url, timeout=120) as http:
             answer = http.post("/depth?format=npy", files={"image": ("p.jpg", body)})

@@ -58,11 +58,11 @@ MIN_SEGMENT_PX = 12.0  # shortest segment kept, in view pixels (about 6 degrees 
 BORDER_PX = 2.0  # segments along a view's border (both ends this close to it) are dropped
 AZIMUTH_SECTORS = 8
 LINE_BIN_DEG = 5.0  # great circles through v closer than this in azimuth count as one line
+MIN_MANHATTAN_DEG = 500.0  # segment length (degrees) meeting at a room frame's horizon axes
 
 _CANDIDATE_SEGMENTS = 48  # the longest gated segments whose pairwise intersections are tried
 _SCORE_TOLERANCE_DEG = 1.5
 _INLIER_DEG = 1.0
-MIN_MANHATTAN_DEG = 500.0  # segment length (degrees) meeting at a room frame's horizon axes
 LONG_SEGMENT_DEG = 12.0  # segments at least this long (angle) count in the support share
 
 

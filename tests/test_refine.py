@@ -258,7 +258,7 @@ def test_manhattan_evidence_accepts_a_vertical_outnumbered_by_horizontal_edges()
 def test_manhattan_support_is_large_only_at_a_room_frame():
     segments = detect_segments(tilted_room(0))
     _yaw, support = manhattan_axes(segments, TILTS[0])
-    assert support > 1.5 * MIN_MANHATTAN_DEG  # well above the refinement's threshold
+    assert support > 800.0
     # a wrong vertical (15 degrees off) breaks the frame: far less meets at its horizon axes
     assert manhattan_axes(segments, perturb(TILTS[0], 15.0))[1] < support / 3
     # scenes without a room (noise, clouds, a tiled floor) stay below the refinement's threshold
