@@ -51,8 +51,9 @@ def refine_estimate(
     First ``refine_upright`` with its usual gate (30 degrees). When that keeps v0, the CNN
     may be further off than the gate: the vertical is searched within ``WIDE_GATE_DEG`` of
     v0, and accepted only with the line evidence of ``refine_upright`` and strong Manhattan
-    support (``refine.manhattan_axes``: a room frame, not a chance intersection). A frame
-    axis that far from v0 can be a horizontal one (when the CNN is very far off), so any
+    support (``refine.manhattan_axes``: a room frame, not a chance intersection; converging
+    lines alone do not pass there). A frame axis that far from v0 can be a horizontal one
+    (when the CNN is very far off), so any
     vertical more than ``CHECKED_CORRECTION_DEG`` from v0 must convince the CNN too: on the
     panorama aligned with it (rotated at the model's input size, one view) the CNN's tilt
     must be under ``UPRIGHT_CHECK_DEG``, nearer upright than lying on its side. Otherwise v0
@@ -65,6 +66,7 @@ def refine_estimate(
             v0,
             max_deviation_deg=WIDE_GATE_DEG,
             min_support_share=math.inf,  # only Manhattan evidence passes
+            min_converging_lines=math.inf,
             segments=segments,
         )
         if not wide.refined:

@@ -16,15 +16,22 @@ vector, so the line segments of the panorama pin it down to a fraction of a degr
    horizontal vanishing points lie >= 60 degrees from a v0 that is <= 30 degrees off, so this
    is the vertical family). It is polished by iteratively reweighted least squares,
    min sum w (n . v)^2 over unit v (the smallest eigenvector of sum w n n^T) with Cauchy
-   weights and a shrinking residual gate.
+   weights and a shrinking residual gate. The next two best-supported candidates (at least
+   3 degrees away) are polished too, and one of them replaces it only if its frame explains
+   1.25 times the segment length (its vertical inliers plus the Manhattan support of its
+   horizontal axes): a bundle of near-vertical lines that meet a few degrees off (curtain
+   folds) can outnumber a room's vertical edges, but not its whole frame.
 3. The result is accepted only with enough inliers (count and total length) whose directions
    cover enough azimuth sectors around v on enough distinct great circles (one long floor
    seam split into many segments counts once), holding a large enough share of the long
    segments near v0 (accidental intersections of unrelated segments do not) or, failing that
    share, with strong Manhattan evidence (``manhattan_axes``: many segments through the two
    horizontal vanishing points of a frame with that vertical, as in a room whose long floor
-   and ceiling edges outnumber its vertical ones), and within the gate of v0; otherwise v0 is
-   returned. The sign always follows v0.
+   and ceiling edges outnumber its vertical ones) or with converging lines (at least
+   ``MIN_CONVERGING_LINES`` distinct great circles through it, all around: tree trunks and
+   poles, which lean a little each, so that few of them fall within the 1-degree inlier
+   tolerance and the share stays low, while their common point is still well defined), and
+   within the gate of v0; otherwise v0 is returned. The sign always follows v0.
 
 Contract: ``refine_upright(...).vector`` is v0 (normalised) when ``refined`` is False, and
 otherwise within ``max_deviation_deg`` of v0. A v0 that is far off can be "refined" onto a
@@ -59,8 +66,13 @@ BORDER_PX = 2.0  # segments along a view's border (both ends this close to it) a
 AZIMUTH_SECTORS = 8
 LINE_BIN_DEG = 5.0  # great circles through v closer than this in azimuth count as one line
 MIN_MANHATTAN_DEG = 500.0  # segment length (degrees) meeting at a room frame's horizon axes
+MIN_CONVERGING_LINES = 20  # distinct great circles through a vertical that needs no share ...
+CONVERGING_SECTORS = 7  # ... when they cover this many of the 8 azimuth sectors around it
 
 _CANDIDATE_SEGMENTS = 48  # the longest gated segments whose pairwise intersections are tried
+_RIVAL_CANDIDATES = 3  # the best-supported candidates that are polished and compared
+_RIVAL_SEPARATION_DEG = 3.0  # ... at least this far apart, before and after polishing
+_RIVAL_MARGIN = 1.25  # a rival replaces the best-supported one if its frame explains this much more
 _SCORE_TOLERANCE_DEG = 1.5
 _INLIER_DEG = 1.0
 LONG_SEGMENT_DEG = 12.0  # segments at least this long (angle) count in the support share
@@ -224,11 +236,13 @@ def _orient(v: np.ndarray, v0: np.ndarray) -> np.ndarray:
     return -v if float(v @ v0) < 0 else v
 
 
-def _best_candidate(
+def _candidates(
     normals: np.ndarray, weights: np.ndarray, v0: np.ndarray, max_deviation_deg: float
-) -> np.ndarray | None:
-    """The pairwise intersection of long segments, within the gate of ``v0``, that the most
-    (length-weighted, truncated quadratic) segment support agrees with; None if none."""
+) -> list[np.ndarray]:
+    """Pairwise intersections of long segments, within the gate of ``v0`` (and v0 itself),
+    best (length-weighted, truncated quadratic) segment support first: up to
+    ``_RIVAL_CANDIDATES`` of them, each at least ``_RIVAL_SEPARATION_DEG`` from those before;
+    empty if none has support."""
     top = np.argsort(-weights)[:_CANDIDATE_SEGMENTS]
     i, j = np.triu_indices(len(top), k=1)
     cand = np.cross(normals[top[i]], normals[top[j]])
@@ -240,9 +254,24 @@ def _best_candidate(
     cand = np.concatenate([cand, v0[None]])  # v0 itself is a candidate too
     tol = math.sin(math.radians(_SCORE_TOLERANCE_DEG))
     score = (weights * np.clip(1.0 - ((cand @ normals.T) / tol) ** 2, 0.0, None)).sum(axis=1)
-    if score.max() <= 0:
-        return None
-    return cand[int(np.argmax(score))]
+    separation = math.cos(math.radians(_RIVAL_SEPARATION_DEG))
+    chosen: list[np.ndarray] = []
+    for k in np.argsort(-score):
+        if score[k] <= 0 or len(chosen) == _RIVAL_CANDIDATES:
+            break
+        if all(float(cand[k] @ c) < separation for c in chosen):
+            chosen.append(cand[k])
+    return chosen
+
+
+def _frame_length(
+    segments: LineSegments, normals: np.ndarray, weights: np.ndarray, v: np.ndarray
+) -> float:
+    """Segment length, degrees, that a frame with vertical ``v`` explains: the gated segments
+    within ``_INLIER_DEG`` of v and the Manhattan support of its horizontal axes."""
+    vertical = float(weights[_residual_deg(normals, v) < _INLIER_DEG].sum())
+    axes = manhattan_axes(segments, v)
+    return math.degrees(vertical) + (0.0 if axes is None else axes[1])
 
 
 def _polish(normals: np.ndarray, weights: np.ndarray, v: np.ndarray, v0: np.ndarray) -> np.ndarray:
@@ -317,6 +346,7 @@ def refine_upright(
     min_support_share: float = 0.35,
     min_lines: int = 12,
     min_manhattan_deg: float = MIN_MANHATTAN_DEG,
+    min_converging_lines: float = MIN_CONVERGING_LINES,
     segments: LineSegments | None = None,
 ) -> Refinement:
     """Sharpen the learned up vector ``v0`` with the panorama's vertical vanishing point.
@@ -330,9 +360,11 @@ def refine_upright(
     ``min_support_share`` of the long segments within the gate of v0 are inliers (accidental
     intersections of unrelated segments have little support among long segments, a true
     vanishing point has a large share; see ``Refinement.support_share``) or the candidate's
-    Manhattan support (``manhattan_axes``) is at least ``min_manhattan_deg``; otherwise v0 is kept
-    (normalised), ``refined`` is False and ``reason`` says why. The result always has a
-    positive dot product with v0 and, when refined, lies within ``max_deviation_deg`` of it.
+    Manhattan support (``manhattan_axes``) is at least ``min_manhattan_deg`` or its inliers lie
+    on at least ``min_converging_lines`` distinct great circles covering ``CONVERGING_SECTORS``
+    sectors; otherwise v0 is kept (normalised), ``refined`` is False and ``reason`` says why.
+    The result always has a positive dot product with v0 and, when refined, lies within
+    ``max_deviation_deg`` of it.
     ``segments`` may pass ``detect_segments(image)`` computed before (``image`` may then be
     None).
     """
@@ -363,10 +395,17 @@ def refine_upright(
 
     if len(normals) < max(3, min_inliers):
         return fallback(f"too few line segments near the prior's vertical ({len(normals)})")
-    start = _best_candidate(normals, weights, v0, max_deviation_deg)
-    if start is None:
+    starts = _candidates(normals, weights, v0, max_deviation_deg)
+    if not starts:
         return fallback("no vanishing point supported within the gate")
-    v = _polish(normals, weights, start, v0)
+    v = _polish(normals, weights, starts[0], v0)
+    frame = _frame_length(segments, normals, weights, v)
+    for start in starts[1:]:  # another line family near v0 wins only by explaining much more
+        rival = _polish(normals, weights, start, v0)
+        rival_frame = _frame_length(segments, normals, weights, rival)
+        apart = float(rival @ v) < math.cos(math.radians(_RIVAL_SEPARATION_DEG))
+        if apart and rival_frame > _RIVAL_MARGIN * frame:
+            v, frame = rival, rival_frame
     r = _residual_deg(normals, v)
     inlier = r < _INLIER_DEG
     count = int(np.count_nonzero(inlier))
@@ -399,10 +438,12 @@ def refine_upright(
         return fallback(f"vertical lines cover {coverage} of 8 azimuth sectors", **evidence)
     if lines < min_lines:
         return fallback(f"inliers lie on only {lines} distinct great circles", **evidence)
-    if share < min_support_share and evidence["manhattan"] < min_manhattan_deg:
+    converging = lines >= min_converging_lines and coverage >= CONVERGING_SECTORS
+    if share < min_support_share and evidence["manhattan"] < min_manhattan_deg and not converging:
         return fallback(
-            f"vertical lines are {share:.0%} of the long segments near the prior, and "
-            f"{evidence['manhattan']:.0f} degrees of segments meet at horizontal vanishing points",
+            f"vertical lines are {share:.0%} of the long segments near the prior, "
+            f"{evidence['manhattan']:.0f} degrees of segments meet at horizontal vanishing points, "
+            f"and {lines} distinct lines converge on it",
             **evidence,
         )
     if correction > max_deviation_deg:

@@ -14,7 +14,9 @@ from service import rotation as rc
 from service import synthetic
 from service.pipeline import refine_estimate
 from service.refine import (
+    MIN_CONVERGING_LINES,
     MIN_MANHATTAN_DEG,
+    LineSegments,
     azimuth_sectors,
     detect_segments,
     distinct_lines,
@@ -250,9 +252,108 @@ def test_manhattan_evidence_accepts_a_vertical_outnumbered_by_horizontal_edges()
     result = refine_upright(room, v0)
     assert result.refined and rc.angular_error_deg(result.vector, v) < 0.3
     assert result.support_share < 0.35 and result.manhattan_deg >= MIN_MANHATTAN_DEG
-    strict = refine_upright(room, v0, min_manhattan_deg=math.inf)
+    strict = refine_upright(room, v0, min_manhattan_deg=math.inf, min_converging_lines=math.inf)
     assert not strict.refined and "horizontal vanishing points" in strict.reason
     np.testing.assert_allclose(strict.vector, v0 / np.linalg.norm(v0))
+
+
+def leaning_trunks(
+    count: int = 30, branches: int = 120, lean_deg: float = 6.0, height: int = 512
+) -> np.ndarray:
+    """An upright panorama of a forest on blurred noise: ``count`` dark trunks (1.5 degrees
+    wide, from 40 degrees below to 30 degrees above the horizon), each leaning up to ``lean_deg``
+    in a random direction, and ``branches`` straight 20-degree branches steeper than 60 degrees
+    at random angles. Many lines through points near the zenith, none exactly through it, and
+    as many long segments that miss it; no room frame."""
+    rng = np.random.default_rng(7)
+    d = rc.equirect_directions(height, 2 * height)
+    lat = np.degrees(np.arcsin(np.clip(d[..., 2], -1.0, 1.0)))
+    image = cv2.GaussianBlur(rng.normal(150, 40, (height, 2 * height)), (0, 0), 4)
+
+    def paint(normal: np.ndarray, centre: np.ndarray, half_arc_deg: float, where: np.ndarray):
+        on = np.abs(d @ (normal / np.linalg.norm(normal))) < math.sin(math.radians(0.75))
+        image[on & (d @ centre > math.cos(math.radians(half_arc_deg))) & where] = 40.0
+
+    for lon in rng.uniform(0, 2 * math.pi, count):
+        top = perturb(np.array([0.0, 0.0, 1.0]), rng.uniform(0, lean_deg), rng.uniform(0, 6.3))
+        foot = rc.lonlat_to_direction(lon, 0.0)
+        paint(np.cross(top, foot), foot, 60.0, (lat > -40) & (lat < 30))
+    for _ in range(branches):
+        lon, lat_rad = rng.uniform(0, 2 * math.pi), math.radians(rng.uniform(0, 30))
+        centre = rc.lonlat_to_direction(lon, lat_rad)
+        east = np.cross([0.0, 0.0, 1.0], centre)
+        east /= np.linalg.norm(east)
+        slope = math.radians(rng.choice([-1, 1]) * rng.uniform(60, 85))  # from the horizontal
+        along = math.cos(slope) * east + math.sin(slope) * np.cross(centre, east)
+        paint(np.cross(centre, along), centre, 10.0, lat > -90)
+    return np.clip(image, 0, 255).astype(np.uint8)
+
+
+def test_converging_lines_accept_a_vertical_without_a_room_frame():
+    # a forest: its trunks lean, few are within the 1-degree inlier tolerance (a small support
+    # share) and there is no room frame, but 20+ distinct lines all around meet near the vertical
+    v = TILTS[1]
+    forest = tilted(leaning_trunks(), v)
+    v0 = perturb(v, 12.0)
+    result = refine_upright(forest, v0)
+    assert result.refined and rc.angular_error_deg(result.vector, v) < 1.5
+    assert result.support_share < 0.35 and result.manhattan_deg < MIN_MANHATTAN_DEG
+    assert result.lines >= MIN_CONVERGING_LINES
+    strict = refine_upright(forest, v0, min_converging_lines=math.inf)
+    assert not strict.refined and "distinct lines converge" in strict.reason
+    # a dozen trunks among the branches is not enough
+    sparse = refine_upright(tilted(leaning_trunks(count=12), v), v0)
+    assert not sparse.refined and sparse.lines < MIN_CONVERGING_LINES
+    assert "distinct lines converge" in sparse.reason
+
+
+def arc(centre: np.ndarray, towards: np.ndarray, half_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """End points of the arc of ``2 * half_deg`` centred on ``centre`` along the great circle
+    through ``centre`` and ``towards``."""
+    tangent = towards - (towards @ centre) * centre
+    tangent /= np.linalg.norm(tangent)
+    h = math.radians(half_deg)
+    return math.cos(h) * centre - math.sin(h) * tangent, math.cos(h) * centre + math.sin(
+        h
+    ) * tangent
+
+
+def segments_of(ends: list[tuple[np.ndarray, np.ndarray]], rotation: np.ndarray) -> LineSegments:
+    """``LineSegments`` of arcs (end points in the upright frame) seen in a tilted image."""
+    d1 = np.array([a for a, _ in ends]) @ rotation.T
+    d2 = np.array([b for _, b in ends]) @ rotation.T
+    cross = np.cross(d1, d2)
+    sin_len = np.linalg.norm(cross, axis=1)
+    mid = (d1 + d2) / np.linalg.norm(d1 + d2, axis=1, keepdims=True)
+    return LineSegments(cross / sin_len[:, None], np.arctan2(sin_len, np.sum(d1 * d2, 1)), mid)
+
+
+def test_the_line_family_of_a_room_frame_beats_a_stronger_bundle_near_it():
+    # a room (vertical edges, floor and ceiling edges towards two horizontal vanishing points)
+    # and a bundle of more vertical-looking lines meeting 6 degrees from the true vertical
+    # (curtain folds, say): the bundle has more support, the room's frame explains more
+    rng = np.random.default_rng(4)
+    up = np.array([0.0, 0.0, 1.0])
+    bundle_point = perturb(up, 6.0)
+    walls = [rc.lonlat_to_direction(math.radians(a), 0.0) for a in (0.0, 90.0)]
+    vertical, bundle, horizontal = [], [], []
+    for az in rng.uniform(0, 2 * math.pi, 30):
+        vertical.append(arc(rc.lonlat_to_direction(az, math.radians(10)), up, 7.0))
+    for az in rng.uniform(0, 2 * math.pi, 36):
+        bundle.append(arc(rc.lonlat_to_direction(az, math.radians(10)), bundle_point, 7.0))
+    for k in range(48):
+        centre = rc.lonlat_to_direction(
+            rng.uniform(0, 2 * math.pi), math.radians(rng.choice([-35, 35]))
+        )
+        horizontal.append(arc(centre, walls[k % 2], 7.0))
+    tilt = rc.align_rotation(TILTS[1]).T  # upright frame -> image frame
+    v, p = tilt @ up, tilt @ bundle_point
+    v0 = perturb(rc.as_unit_vector(v + p), 8.0)
+    room = refine_upright(None, v0, segments=segments_of(vertical + bundle + horizontal, tilt))
+    assert room.refined and rc.angular_error_deg(room.vector, v) < 0.05
+    # without the floor and ceiling edges nothing tells the families apart: the bundle wins
+    no_frame = refine_upright(None, v0, segments=segments_of(vertical + bundle, tilt))
+    assert no_frame.refined and rc.angular_error_deg(no_frame.vector, p) < 0.05
 
 
 def test_manhattan_support_is_large_only_at_a_room_frame():
