@@ -121,6 +121,7 @@ def upright_fields(
         "flipped_suspect": estimate.flipped_suspect if estimate else False,
         "refined": bool(refinement and refinement.refined),
         "inliers": refinement.inliers if refinement else 0,
+        "refine_reason": refinement.reason if refinement else None,
         "model": estimate.model if estimate else "caller",
         "input": InputInfo(
             width=decoded.width, height=decoded.height, format=decoded.format, notes=decoded.notes

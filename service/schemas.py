@@ -44,6 +44,10 @@ class UprightResponse(BaseModel):
     flipped_suspect: bool = Field(description="some views point down instead of up")
     refined: bool = Field(description="vanishing points of line segments refined the vector")
     inliers: int = Field(description="line segments supporting the refined vertical")
+    refine_reason: str | None = Field(
+        description="how the lines refined the vector, or why the model's vector was kept "
+        "(e.g. too few line segments); null when refinement was off or the caller gave the vector"
+    )
     model: str = Field(description="vectorup, anglesup, or caller (the vector was given)")
     input: InputInfo
     timings_ms: dict[str, float]

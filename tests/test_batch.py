@@ -25,6 +25,7 @@ def test_pipeline_command_writes_every_output(tmp_path):
     assert code == 1  # one file failed, the other was done
     meta = json.loads((out / "tilted.json").read_text())
     assert meta["applied"] and len(meta["upright"]) == 3
+    assert meta["refined"] and meta["refine_reason"].startswith("refined")
     assert imageio.read_depth_exr(out / "tilted.depth.exr").shape == (256, 512)
     assert imageio.read_image(out / "tilted.depth.png").shape == (256, 512, 3)
     assert imageio.read_image(out / "tilted.aligned.jpg").shape == (256, 512, 3)

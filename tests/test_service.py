@@ -9,6 +9,7 @@ import json
 import struct
 import zlib
 
+import cv2
 import httpx
 import numpy as np
 import pytest
@@ -51,16 +52,24 @@ def test_upright_recovers_a_known_tilt(client, room, pitch_roll):
     result = client.upright(tilted_jpeg(room, v))
     assert rc.angular_error_deg(np.array(result.upright), v) < 10
     # a Manhattan room: the vanishing points sharpen the CNN's estimate below a degree
-    assert result.refined and result.inliers >= 20
+    assert result.refined and result.inliers >= 20 and result.refine_reason.startswith("refined")
     assert rc.angular_error_deg(np.array(result.upright), v) < 1.0
     coarse = client.upright(tilted_jpeg(room, v), refine=False)
-    assert not coarse.refined and coarse.inliers == 0
+    assert not coarse.refined and coarse.inliers == 0 and coarse.refine_reason is None
     assert np.linalg.norm(result.upright) == pytest.approx(1.0, abs=1e-6)
     q = np.array(result.rotation)
     np.testing.assert_allclose(q @ np.array(result.upright), [0, 0, 1], atol=1e-6)
     assert result.tilt_deg == pytest.approx(rc.tilt_deg(result.upright), abs=1e-6)
     assert result.model == "vectorup" and result.input.format == "jpeg"
     assert (result.input.width, result.input.height) == (1024, 512)
+
+
+def test_a_panorama_without_lines_keeps_the_model_vector_and_says_why(client):
+    clouds = cv2.GaussianBlur(np.random.default_rng(5).normal(128, 60, (512, 1024)), (0, 0), 6)
+    image = np.repeat(np.clip(clouds, 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+    result = client.upright(imageio.encode_image(image, ".png"))
+    assert not result.refined and result.inliers == 0
+    assert "line segments" in result.refine_reason
 
 
 def test_aligned_image_output(client, room):
@@ -219,6 +228,7 @@ def test_pipeline_with_a_callers_vector_and_kept_alignment(client, room):
     v = rc.pitch_roll_to_vector(40.0, 0.0)
     result = client.pipeline(tilted_jpeg(room, v), upright=v, derotate=False)
     assert result.model == "caller" and result.confidence is None
+    assert not result.refined and result.refine_reason is None
     np.testing.assert_allclose(result.upright, v, atol=1e-9)
     assert result.applied and not result.derotated
     upright_small = client.pipeline(tilted_jpeg(room, rc.UP), upright=[0.05, 0.0, 1.0])
