@@ -24,6 +24,7 @@ from service.depth import DepthEstimator
 from service.metrics import Metrics, RequestMetricsMiddleware
 from service.pipeline import UprightResult, estimate_upright, run_pipeline
 from service.pool import InferencePool
+from service.refine import refinement_fields
 from service.schemas import (
     EncodedImage,
     ErrorResponse,
@@ -112,16 +113,13 @@ def upright_fields(
 ) -> dict:
     """The fields shared by /upright and /pipeline for an up vector (estimated or given)."""
     estimate = result.estimate if result else None
-    refinement = result.refinement if result else None
     return {
         **vector_summary(v),
         "rotation": rotation.align_rotation(v).tolist(),
         "confidence": result.confidence if result else None,
         "spread_deg": estimate.spread_deg if estimate else None,
         "flipped_suspect": estimate.flipped_suspect if estimate else False,
-        "refined": bool(refinement and refinement.refined),
-        "inliers": refinement.inliers if refinement else 0,
-        "refine_reason": refinement.reason if refinement else None,
+        **refinement_fields(result.refinement if result else None),
         "model": estimate.model if estimate else "caller",
         "input": InputInfo(
             width=decoded.width, height=decoded.height, format=decoded.format, notes=decoded.notes

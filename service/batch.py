@@ -24,7 +24,7 @@ from service.depth import DepthEstimator
 from service.pipeline import estimate_upright, run_pipeline
 from service.preprocess import to_rgb8
 from service.progress import progress
-from service.refine import Refinement
+from service.refine import refinement_fields
 from service.settings import Settings
 from service.upright import UprightEstimator, vector_summary
 
@@ -88,7 +88,7 @@ class LocalRunner:
                 "json",
                 {
                     **_vector_json(result.vector, result.estimate.model, decoded.notes),
-                    **_refinement_json(result.refinement),
+                    **refinement_fields(result.refinement),
                     "confidence": result.confidence,
                 },
             )
@@ -112,7 +112,7 @@ class LocalRunner:
                 "json",
                 {
                     **_vector_json(result.vector, model, decoded.notes),
-                    **_refinement_json(result.upright.refinement if result.upright else None),
+                    **refinement_fields(result.upright.refinement if result.upright else None),
                     "applied": result.applied,
                     "derotated": result.derotated,
                 },
@@ -163,14 +163,6 @@ class RemoteRunner:
 
 def _vector_json(v: np.ndarray, model: str, notes: list[str]) -> dict:
     return {**vector_summary(v), "model": model, "notes": notes}
-
-
-def _refinement_json(refinement: Refinement | None) -> dict:
-    """``refined`` and ``refine_reason`` as the API reports them (no refinement: False, None)."""
-    return {
-        "refined": bool(refinement and refinement.refined),
-        "refine_reason": refinement.reason if refinement else None,
-    }
 
 
 def _parse_upright(text: str | None) -> np.ndarray | None:

@@ -72,6 +72,7 @@ CONVERGING_SECTORS = 7  # ... when they cover this many of the 8 azimuth sectors
 _CANDIDATE_SEGMENTS = 48  # the longest gated segments whose pairwise intersections are tried
 _RIVAL_CANDIDATES = 3  # the best-supported candidates that are polished and compared
 _RIVAL_SEPARATION_DEG = 3.0  # ... at least this far apart, before and after polishing
+_RIVAL_SEPARATION_COS = math.cos(math.radians(_RIVAL_SEPARATION_DEG))
 _RIVAL_MARGIN = 1.25  # a rival replaces the best-supported one if its frame explains this much more
 _SCORE_TOLERANCE_DEG = 1.5
 _INLIER_DEG = 1.0
@@ -90,6 +91,18 @@ class LineSegments:
     normals: np.ndarray
     lengths: np.ndarray
     midpoints: np.ndarray
+
+    @classmethod
+    def from_endpoints(cls, d1: np.ndarray, d2: np.ndarray) -> LineSegments:
+        """The segments from unit direction ``d1[k]`` to ``d2[k]`` (N, 3 each; N may be 0)."""
+        cross = np.cross(d1, d2).reshape(-1, 3)
+        sin_len = np.linalg.norm(cross, axis=1)
+        mid = (d1 + d2).reshape(-1, 3)
+        return cls(
+            cross / sin_len[:, None],
+            np.arctan2(sin_len, np.sum(d1 * d2, axis=-1).reshape(-1)),
+            mid / np.linalg.norm(mid, axis=1, keepdims=True),
+        )
 
     def __len__(self) -> int:
         return len(self.lengths)
@@ -125,6 +138,16 @@ class Refinement:
     support_share: float = 0.0
     lines: int = 0
     manhattan_deg: float = 0.0
+
+
+def refinement_fields(refinement: Refinement | None) -> dict[str, bool | int | str | None]:
+    """``refined``, ``inliers`` and ``refine_reason`` as the API and the CLI report them
+    (no refinement, because it was off or the caller gave the vector: False, 0, None)."""
+    return {
+        "refined": bool(refinement and refinement.refined),
+        "inliers": refinement.inliers if refinement else 0,
+        "refine_reason": refinement.reason if refinement else None,
+    }
 
 
 # --------------------------------------------------------------------------------------------
@@ -192,7 +215,7 @@ def detect_segments(
     grey = _grey(image)
     padded = rc.pad_for_sampling(grey, 1)
     lsd = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD, 1.0)
-    normals, lengths, mids = [], [], []
+    starts, ends = [np.zeros((0, 3))], [np.zeros((0, 3))]
     maps = _view_maps(grey.shape, int(view_size), float(fov_deg))
     for rotation, (map_a, map_b) in zip(view_rotations(), maps, strict=True):
         view = cv2.remap(padded, map_a, map_b, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
@@ -205,20 +228,12 @@ def detect_segments(
         lines = lines[keep]
         if len(lines) == 0:
             continue
-        ends = rc.perspective_pixel_to_direction(
+        directions = rc.perspective_pixel_to_direction(
             lines[:, [0, 2]], lines[:, [1, 3]], rotation, fov_deg, view_size, view_size
         )
-        d1, d2 = ends[:, 0], ends[:, 1]
-        cross = np.cross(d1, d2)
-        sin_len = np.linalg.norm(cross, axis=1)
-        normals.append(cross / sin_len[:, None])
-        lengths.append(np.arctan2(sin_len, np.sum(d1 * d2, axis=1)))
-        mid = d1 + d2
-        mids.append(mid / np.linalg.norm(mid, axis=1, keepdims=True))
-    if not normals:
-        empty = np.zeros((0, 3))
-        return LineSegments(empty, np.zeros(0), empty.copy())
-    return LineSegments(np.concatenate(normals), np.concatenate(lengths), np.concatenate(mids))
+        starts.append(directions[:, 0])
+        ends.append(directions[:, 1])
+    return LineSegments.from_endpoints(np.concatenate(starts), np.concatenate(ends))
 
 
 # --------------------------------------------------------------------------------------------
@@ -254,24 +269,24 @@ def _candidates(
     cand = np.concatenate([cand, v0[None]])  # v0 itself is a candidate too
     tol = math.sin(math.radians(_SCORE_TOLERANCE_DEG))
     score = (weights * np.clip(1.0 - ((cand @ normals.T) / tol) ** 2, 0.0, None)).sum(axis=1)
-    separation = math.cos(math.radians(_RIVAL_SEPARATION_DEG))
     chosen: list[np.ndarray] = []
     for k in np.argsort(-score):
         if score[k] <= 0 or len(chosen) == _RIVAL_CANDIDATES:
             break
-        if all(float(cand[k] @ c) < separation for c in chosen):
+        if all(float(cand[k] @ c) < _RIVAL_SEPARATION_COS for c in chosen):
             chosen.append(cand[k])
     return chosen
 
 
-def _frame_length(
+def _frame(
     segments: LineSegments, normals: np.ndarray, weights: np.ndarray, v: np.ndarray
-) -> float:
-    """Segment length, degrees, that a frame with vertical ``v`` explains: the gated segments
-    within ``_INLIER_DEG`` of v and the Manhattan support of its horizontal axes."""
+) -> tuple[float, tuple[float, float] | None]:
+    """(segment length in degrees that a frame with vertical ``v`` explains, its
+    ``manhattan_axes``): the gated segments within ``_INLIER_DEG`` of v plus the Manhattan
+    support of its horizontal axes."""
     vertical = float(weights[_residual_deg(normals, v) < _INLIER_DEG].sum())
     axes = manhattan_axes(segments, v)
-    return math.degrees(vertical) + (0.0 if axes is None else axes[1])
+    return math.degrees(vertical) + (0.0 if axes is None else axes[1]), axes
 
 
 def _polish(normals: np.ndarray, weights: np.ndarray, v: np.ndarray, v0: np.ndarray) -> np.ndarray:
@@ -399,13 +414,12 @@ def refine_upright(
     if not starts:
         return fallback("no vanishing point supported within the gate")
     v = _polish(normals, weights, starts[0], v0)
-    frame = _frame_length(segments, normals, weights, v)
+    frame, axes = _frame(segments, normals, weights, v)
     for start in starts[1:]:  # another line family near v0 wins only by explaining much more
         rival = _polish(normals, weights, start, v0)
-        rival_frame = _frame_length(segments, normals, weights, rival)
-        apart = float(rival @ v) < math.cos(math.radians(_RIVAL_SEPARATION_DEG))
-        if apart and rival_frame > _RIVAL_MARGIN * frame:
-            v, frame = rival, rival_frame
+        rival_frame, rival_axes = _frame(segments, normals, weights, rival)
+        if float(rival @ v) < _RIVAL_SEPARATION_COS and rival_frame > _RIVAL_MARGIN * frame:
+            v, frame, axes = rival, rival_frame, rival_axes
     r = _residual_deg(normals, v)
     inlier = r < _INLIER_DEG
     count = int(np.count_nonzero(inlier))
@@ -418,7 +432,6 @@ def refine_upright(
     share = float(np.count_nonzero(inlier & long) / max(1, np.count_nonzero(long)))
     lines = distinct_lines(mids[inlier], v)
     correction = float(rc.angular_error_deg(v, v0))
-    axes = manhattan_axes(segments, v)
     evidence = {
         "inliers": count,
         "coverage": coverage,
@@ -537,5 +550,6 @@ __all__ = [
     "manhattan_axes",
     "manhattan_yaw",
     "refine_upright",
+    "refinement_fields",
     "view_rotations",
 ]

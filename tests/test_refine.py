@@ -267,25 +267,25 @@ def leaning_trunks(
     as many long segments that miss it; no room frame."""
     rng = np.random.default_rng(7)
     d = rc.equirect_directions(height, 2 * height)
-    lat = np.degrees(np.arcsin(np.clip(d[..., 2], -1.0, 1.0)))
+    lat = np.degrees(rc.latitudes(height))[:, None]
     image = cv2.GaussianBlur(rng.normal(150, 40, (height, 2 * height)), (0, 0), 4)
 
-    def paint(normal: np.ndarray, centre: np.ndarray, half_arc_deg: float, where: np.ndarray):
+    def paint(normal: np.ndarray, centre: np.ndarray, half_arc_deg: float, where=True) -> None:
         on = np.abs(d @ (normal / np.linalg.norm(normal))) < math.sin(math.radians(0.75))
         image[on & (d @ centre > math.cos(math.radians(half_arc_deg))) & where] = 40.0
 
     for lon in rng.uniform(0, 2 * math.pi, count):
-        top = perturb(np.array([0.0, 0.0, 1.0]), rng.uniform(0, lean_deg), rng.uniform(0, 6.3))
+        top = perturb(rc.UP, rng.uniform(0, lean_deg), rng.uniform(0, 6.3))
         foot = rc.lonlat_to_direction(lon, 0.0)
         paint(np.cross(top, foot), foot, 60.0, (lat > -40) & (lat < 30))
     for _ in range(branches):
         lon, lat_rad = rng.uniform(0, 2 * math.pi), math.radians(rng.uniform(0, 30))
         centre = rc.lonlat_to_direction(lon, lat_rad)
-        east = np.cross([0.0, 0.0, 1.0], centre)
+        east = np.cross(rc.UP, centre)
         east /= np.linalg.norm(east)
         slope = math.radians(rng.choice([-1, 1]) * rng.uniform(60, 85))  # from the horizontal
         along = math.cos(slope) * east + math.sin(slope) * np.cross(centre, east)
-        paint(np.cross(centre, along), centre, 10.0, lat > -90)
+        paint(np.cross(centre, along), centre, 10.0)
     return np.clip(image, 0, 255).astype(np.uint8)
 
 
@@ -322,10 +322,7 @@ def segments_of(ends: list[tuple[np.ndarray, np.ndarray]], rotation: np.ndarray)
     """``LineSegments`` of arcs (end points in the upright frame) seen in a tilted image."""
     d1 = np.array([a for a, _ in ends]) @ rotation.T
     d2 = np.array([b for _, b in ends]) @ rotation.T
-    cross = np.cross(d1, d2)
-    sin_len = np.linalg.norm(cross, axis=1)
-    mid = (d1 + d2) / np.linalg.norm(d1 + d2, axis=1, keepdims=True)
-    return LineSegments(cross / sin_len[:, None], np.arctan2(sin_len, np.sum(d1 * d2, 1)), mid)
+    return LineSegments.from_endpoints(d1, d2)
 
 
 def test_the_line_family_of_a_room_frame_beats_a_stronger_bundle_near_it():
@@ -333,7 +330,7 @@ def test_the_line_family_of_a_room_frame_beats_a_stronger_bundle_near_it():
     # and a bundle of more vertical-looking lines meeting 6 degrees from the true vertical
     # (curtain folds, say): the bundle has more support, the room's frame explains more
     rng = np.random.default_rng(4)
-    up = np.array([0.0, 0.0, 1.0])
+    up = rc.UP
     bundle_point = perturb(up, 6.0)
     walls = [rc.lonlat_to_direction(math.radians(a), 0.0) for a in (0.0, 90.0)]
     vertical, bundle, horizontal = [], [], []
