@@ -6,7 +6,10 @@ degrees, random azimuth); the prior v0 is the truth turned by a random 5..15 deg
 random direction, as a coarse CNN would give. Prints the refined error (median, p90, p99,
 max), the share of accepted refinements, the prior's error, the refinement time per
 1024 x 512 input (median ms, single call, after one warm-up) and the fallbacks on outdoor
-scenes, a gradient and noise. Timings are only valid on an otherwise idle machine.
+scenes, a gradient and noise. The same rooms also go through the service's whole
+refinement (``pipeline.refine_estimate``: line detection, ``refine_upright``, and the check
+of its answer by the service's VectorUp on one aligned view, one ONNX Runtime thread): its
+error and time. Timings are only valid on an otherwise idle machine.
 
     python bench/bench_refine.py --scenes 150
 """
@@ -22,7 +25,9 @@ import numpy as np
 
 from service import rotation as rc
 from service import synthetic
-from service.refine import refine_upright
+from service.pipeline import refine_estimate
+from service.refine import detect_segments, refine_upright
+from service.upright import UprightEstimator
 
 
 def random_tilt(rng: np.random.Generator, max_tilt_deg: float) -> np.ndarray:
@@ -61,9 +66,10 @@ def refined_error(rgb: np.ndarray, v: np.ndarray, v0: np.ndarray) -> tuple[bool,
     return result.refined, rc.angular_error_deg(result.vector, v)
 
 
-def timed(image: np.ndarray, v0: np.ndarray):
+def timed(refine, image: np.ndarray, v0: np.ndarray):
+    """(``refine(image, v0)``, its wall time in ms)."""
     start = time.perf_counter()
-    result = refine_upright(image, v0)
+    result = refine(image, v0)
     return result, (time.perf_counter() - start) * 1000.0
 
 
@@ -77,7 +83,13 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(2024)
 
+    model = UprightEstimator.from_models_dir(threads=1)
+
+    def service_refinement(image: np.ndarray, v0: np.ndarray):
+        return refine_estimate(image, v0, model, detect_segments(image))
+
     errors, prior_errors, accepted, times, rejected = [], [], [], [], []
+    service_errors, service_times = [], []
     for k in range(args.scenes):
         seed = args.first_seed + k
         scene = scene_or_none(seed, args.height, "indoor")
@@ -86,9 +98,12 @@ def main() -> None:
             continue
         image = rc.rotate(scene.rgb, rc.align_rotation(v).T)
         if not times:
-            refine_upright(image, v0)  # warm-up: view maps are cached per input size
-        result, ms = timed(image, v0)
+            service_refinement(image, v0)  # warm-up: view maps are cached per input size
+        result, ms = timed(refine_upright, image, v0)
         times.append(ms)
+        checked, ms = timed(service_refinement, image, v0)
+        service_times.append(ms)
+        service_errors.append(rc.angular_error_deg(checked.vector, v))
         errors.append(rc.angular_error_deg(result.vector, v))
         prior_errors.append(rc.angular_error_deg(v0, v))
         accepted.append(result.refined)
@@ -113,6 +128,12 @@ def main() -> None:
     print(
         f"time per {2 * args.height}x{args.height} input: median {np.median(times):.1f} ms, "
         f"p90 {np.percentile(times, 90):.1f} ms"
+    )
+    print(
+        f"with the CNN's check ({model.manifest.name}): error median "
+        f"{np.median(service_errors):.3f}, p99 {np.percentile(service_errors, 99):.3f} deg; "
+        f"time median {np.median(service_times):.1f} ms, "
+        f"p90 {np.percentile(service_times, 90):.1f} ms"
     )
 
     outdoor = []

@@ -1,9 +1,11 @@
-"""Upright model latency on this CPU: one 442x221 forward pass, and the 8-view TTA estimate.
+"""Upright model latency on this CPU: one forward pass, and the 8-view TTA estimate.
 
     python bench/bench_upright.py [--repeats 30] [--threads 0]
 
-The TTA figure is ``UprightEstimator.estimate`` on an image already at the model's input size
-(8 views in one batch, mapped back and combined); the resize from a full panorama is excluded.
+For the float VectorUp (``upright``), its int8 copy (``upright-int8``, the service's default)
+and AnglesUp, each at its manifest's input size. The TTA figure is
+``UprightEstimator.estimate`` on an image already at that size (8 views in one batch, mapped
+back and combined); the resize from a full panorama is excluded.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--threads", type=int, default=0, help="ORT intra-op threads (0: all)")
     args = parser.parse_args()
-    for name in ("upright", "upright-angles"):
+    for name in ("upright", "upright-int8", "upright-angles"):
         estimator = UprightEstimator.from_models_dir(name=name, threads=args.threads)
         h, w = estimator.input_hw
         image = np.random.default_rng(0).integers(0, 256, (h, w, 3), dtype=np.uint8)

@@ -38,7 +38,7 @@ from service.eval_upright import image_paths
 from service.pipeline import refine_estimate
 from service.refine import detect_segments, refine_upright
 from service.synthetic import generate
-from service.upright import DEFAULT_MODELS_DIR, UprightEstimator
+from service.upright import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL, UprightEstimator
 
 
 def tilted_samples(args: argparse.Namespace) -> Iterator[tuple[np.ndarray, str, np.ndarray]]:
@@ -69,10 +69,11 @@ def main() -> None:
     parser.add_argument("--gates", type=float, nargs="+", default=[10, 15, 20, 25, 30, 40, 50])
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--models", default=str(DEFAULT_MODELS_DIR))
+    parser.add_argument("--upright-model", default=DEFAULT_UPRIGHT_MODEL, help="the service's")
     parser.add_argument("--far-priors", action="store_true", help="see the module docstring")
     args = parser.parse_args()
 
-    estimator = UprightEstimator.from_models_dir(Path(args.models), "upright")
+    estimator = UprightEstimator.from_models_dir(Path(args.models), args.upright_model)
     if args.far_priors:
         far_priors(args, estimator)
         return

@@ -80,6 +80,7 @@ def load_resources(settings: Settings) -> Resources:
     except ValueError as exc:
         raise RuntimeError(f"upright360 cannot start: {exc}") from exc
     imageio.set_exr_zip_level(settings.exr_zip_level)
+    rotation.set_image_threads(settings.image_threads)
     warm = np.zeros((64, 128, 3), np.uint8)
     for estimator in estimators.values():
         estimator.estimate(warm)

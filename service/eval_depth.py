@@ -25,7 +25,7 @@ from service.eval_upright import PITCH_EDGES, ROLL_EDGES, cell_medians
 from service.pipeline import run_pipeline
 from service.progress import progress
 from service.synthetic import generate
-from service.upright import DEFAULT_MODELS_DIR, UprightEstimator
+from service.upright import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL, UprightEstimator
 
 ROWS = (
     ("depth model", "rotated", None, None),
@@ -60,7 +60,7 @@ def evaluate(args: argparse.Namespace) -> dict:
     models = Path(args.models)
     depth = DepthEstimator.from_models_dir(models, "depth", args.threads)
     upright = {
-        "vectorup": UprightEstimator.from_models_dir(models, "upright", args.threads),
+        "vectorup": UprightEstimator.from_models_dir(models, args.upright_model, args.threads),
         "anglesup": UprightEstimator.from_models_dir(models, "upright-angles", args.threads),
     }
     rng = np.random.default_rng(args.seed)
@@ -170,6 +170,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--kind", choices=["indoor", "outdoor", "mixed"], default="indoor")
     p.add_argument("--max-depth", type=float, default=20.0)
     p.add_argument("--models", default=str(DEFAULT_MODELS_DIR))
+    p.add_argument(
+        "--upright-model", default=DEFAULT_UPRIGHT_MODEL, help="VectorUp manifest (the service's)"
+    )
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--seed", type=int, default=7)
     p.add_argument("--out", default="eval-depth")

@@ -44,6 +44,8 @@ VARIANTS = {
     "vectorup": Variant("VectorUp", "upright", False),
     "vectorup-tta": Variant("VectorUp + TTA", "upright", True),
     "vectorup-tta-refine": Variant("VectorUp + TTA + lines", "upright", True, True),
+    "int8-tta": Variant("VectorUp int8 + TTA", "upright-int8", True),
+    "int8-tta-refine": Variant("VectorUp int8 + TTA + lines", "upright-int8", True, True),
     "anglesup": Variant("AnglesUp", "upright-angles", False),
     "anglesup-tta": Variant("AnglesUp + TTA", "upright-angles", True),
 }
@@ -197,13 +199,13 @@ def write_figures(out: Path, results: dict, errors: dict) -> None:
 def format_table(results: dict) -> str:
     """The results as a fixed-width table, one row per variant."""
     head = (
-        f"{'variant':<24} {'n':>5} {'<1':>6} {'<2':>6} {'<5':>6} {'<12':>6} "
+        f"{'variant':<28} {'n':>5} {'<1':>6} {'<2':>6} {'<5':>6} {'<12':>6} "
         f"{'mean':>7} {'median':>7} {'inv':>6} {'maxcell':>8}"
     )
     lines = [head]
     for label, r in results.items():
         lines.append(
-            f"{label:<24} {r['count']:>5} {100 * r['under_1']:>5.1f}% {100 * r['under_2']:>5.1f}% "
+            f"{label:<28} {r['count']:>5} {100 * r['under_1']:>5.1f}% {100 * r['under_2']:>5.1f}% "
             f"{100 * r['under_5']:>5.1f}% {100 * r['under_12']:>5.1f}% {r['mean_deg']:>7.2f} "
             f"{r['median_deg']:>7.2f} {100 * r['inverted']:>5.1f}% "
             f"{r['max_cell_median_deg'] or float('nan'):>8.2f}"
@@ -234,7 +236,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--variants",
         nargs="+",
         choices=sorted(VARIANTS),
-        default=["vectorup", "vectorup-tta", "vectorup-tta-refine", "anglesup", "anglesup-tta"],
+        default=[
+            "vectorup",
+            "vectorup-tta",
+            "vectorup-tta-refine",
+            "int8-tta",
+            "int8-tta-refine",
+            "anglesup",
+            "anglesup-tta",
+        ],
     )
     p.add_argument("--models", default=str(DEFAULT_MODELS_DIR))
     p.add_argument("--threads", type=int, default=0)

@@ -65,6 +65,11 @@ class ModelManifest:
         }
 
 
+def write_manifest(path: str | Path, manifest: dict[str, Any]) -> None:
+    """Write a manifest's JSON (sorted keys, two-space indent)."""
+    Path(path).write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+
+
 def load_manifest(path: str | Path) -> ModelManifest:
     """Read and check a manifest; ``ValueError`` naming the file for anything missing."""
     path = Path(path)

@@ -19,13 +19,21 @@ import numpy as np
 
 from service import rotation
 from service.depth import DepthEstimator, resample_depth
-from service.refine import LineSegments, Refinement, detect_segments, refine_upright
+from service.refine import (
+    MIN_MANHATTAN_DEG,
+    LineSegments,
+    Refinement,
+    detect_segments,
+    refine_upright,
+    room_axes,
+)
 from service.upright import UprightEstimate, UprightEstimator
 
 _line_pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="upright360-lines")
 WIDE_GATE_DEG = 45.0  # the search radius of ``refine_estimate`` when the usual gate finds nothing
 CHECKED_CORRECTION_DEG = 20.0  # larger corrections of the CNN's vector are checked by the CNN
 UPRIGHT_CHECK_DEG = 45.0  # ... which must see the aligned image nearer upright than horizontal
+FRAME_MARGIN_DEG = 15.0  # frame_search: the CNN's choice of axis must be this much clearer
 
 
 @dataclass(frozen=True)
@@ -43,6 +51,55 @@ class UprightResult:
     refine_ms: float
 
 
+def seen_tilt_deg(model: UprightEstimator, model_input: np.ndarray, v: np.ndarray) -> float:
+    """The tilt, degrees, that the CNN sees in the panorama aligned with ``v``: one view of
+    ``model_input`` (the image at the model's input size) rotated by Q(v)."""
+    aligned = rotation.rotate(model_input, rotation.align_rotation(v))
+    return rotation.tilt_deg(model.estimate(aligned, augment=False).vector)
+
+
+def frame_search(
+    image: np.ndarray, v0: np.ndarray, model: UprightEstimator, segments: LineSegments
+) -> Refinement | None:
+    """The up vector among the six signed axes of the panorama's room frame, chosen by the CNN.
+
+    For a CNN that is far off or upside down (a camera mounted overhead, say): the strongest
+    vanishing point anywhere with Manhattan evidence (``refine_upright`` with a 90-degree gate,
+    at least ``MIN_MANHATTAN_DEG`` degrees of segments through the horizontal axes of its
+    frame) gives the frame's three axes (``room_axes``); the panorama is aligned with each of
+    the six signed axes and shown to the CNN (one view each). The axis it sees under
+    ``UPRIGHT_CHECK_DEG`` from upright, with every other axis at least ``FRAME_MARGIN_DEG``
+    further, wins and is polished by ``refine_upright`` around it (kept as found if that
+    refuses). None without such a frame or without a clear winner.
+    """
+    found = refine_upright(
+        None,
+        v0,
+        max_deviation_deg=90.0,
+        min_support_share=math.inf,  # a room frame only
+        min_converging_lines=math.inf,
+        segments=segments,
+    )
+    axes = room_axes(segments, found.vector) if found.manhattan_deg >= MIN_MANHATTAN_DEG else None
+    if math.isnan(found.correction_deg) or axes is None:
+        return None
+    small = model.model_input(image)
+    signed = [sign * axis for axis in axes for sign in (1.0, -1.0)]
+    seen = sorted((seen_tilt_deg(model, small, axis), i) for i, axis in enumerate(signed))
+    (best_tilt, best), (next_tilt, _) = seen[0], seen[1]
+    if best_tilt >= UPRIGHT_CHECK_DEG or next_tilt - best_tilt < FRAME_MARGIN_DEG:
+        return None
+    polished = refine_upright(None, signed[best], segments=segments)
+    return dataclasses.replace(
+        polished,
+        refined=True,
+        correction_deg=float(rotation.angular_error_deg(polished.vector, v0)),
+        reason=f"room frame: the CNN sees the image aligned with this axis {best_tilt:.0f} "
+        f"degrees tilted, with the next axis {next_tilt:.0f} degrees"
+        + ("" if polished.refined else " (kept as found: " + polished.reason + ")"),
+    )
+
+
 def refine_estimate(
     image: np.ndarray, v0: np.ndarray, model: UprightEstimator, segments: LineSegments
 ) -> Refinement:
@@ -52,12 +109,14 @@ def refine_estimate(
     may be further off than the gate: the vertical is searched within ``WIDE_GATE_DEG`` of
     v0, and accepted only with the line evidence of ``refine_upright`` and strong Manhattan
     support (``refine.manhattan_axes``: a room frame, not a chance intersection; converging
-    lines alone do not pass there). A frame axis that far from v0 can be a horizontal one
-    (when the CNN is very far off), so any
-    vertical more than ``CHECKED_CORRECTION_DEG`` from v0 must convince the CNN too: on the
-    panorama aligned with it (rotated at the model's input size, one view) the CNN's tilt
-    must be under ``UPRIGHT_CHECK_DEG``, nearer upright than lying on its side. Otherwise v0
-    is kept. ``Refinement.reason`` says which of these answered.
+    lines alone do not pass there). Every vertical found is shown to the CNN: on the panorama
+    aligned with it (``seen_tilt_deg``) the CNN must see a tilt under ``UPRIGHT_CHECK_DEG``,
+    nearer upright than lying on its side. A vertical more than ``CHECKED_CORRECTION_DEG``
+    from v0 that fails this is refused (so far from v0 a frame axis can be a horizontal one).
+    When nothing was found, or the CNN sees the vertical found on its side, ``frame_search``
+    lets the CNN choose among the axes of the room frame; failing that, the vertical found
+    within ``CHECKED_CORRECTION_DEG`` stays, and otherwise v0 is kept.
+    ``Refinement.reason`` says which of these answered.
     """
     candidate = refine_upright(image, v0, segments=segments)
     if not candidate.refined:
@@ -69,24 +128,36 @@ def refine_estimate(
             min_converging_lines=math.inf,
             segments=segments,
         )
-        if not wide.refined:
-            return candidate
-        candidate = wide
-    if candidate.correction_deg <= CHECKED_CORRECTION_DEG:
+        if wide.refined:
+            candidate = wide
+    seen = math.nan
+    if candidate.refined:
+        seen = seen_tilt_deg(model, model.model_input(image), candidate.vector)
+        if seen < UPRIGHT_CHECK_DEG:
+            if candidate.correction_deg <= CHECKED_CORRECTION_DEG:
+                return candidate
+            return dataclasses.replace(
+                candidate,
+                reason=f"refined {candidate.correction_deg:.0f} degrees from the CNN's vector; "
+                f"the CNN sees the result {seen:.0f} degrees tilted",
+            )
+    frame = frame_search(image, v0, model, segments)
+    if frame is not None:
+        return frame
+    if not candidate.refined:
         return candidate
-    aligned = rotation.rotate(model.model_input(image), rotation.align_rotation(candidate.vector))
-    seen_tilt = rotation.tilt_deg(model.estimate(aligned, augment=False).vector)
-    moved = f"{candidate.correction_deg:.0f} degrees from the CNN's vector"
-    if seen_tilt >= UPRIGHT_CHECK_DEG:
+    if candidate.correction_deg <= CHECKED_CORRECTION_DEG:
         return dataclasses.replace(
             candidate,
-            vector=rotation.as_unit_vector(v0),
-            refined=False,
-            reason=f"a vertical {moved}, but the CNN sees the image aligned with it "
-            f"{seen_tilt:.0f} degrees from upright",
+            reason=f"refined; the CNN sees the result {seen:.0f} degrees tilted, and no room "
+            "frame offers an axis it sees upright",
         )
     return dataclasses.replace(
-        candidate, reason=f"refined {moved}; the CNN sees the result {seen_tilt:.0f} degrees tilted"
+        candidate,
+        vector=rotation.as_unit_vector(v0),
+        refined=False,
+        reason=f"a vertical {candidate.correction_deg:.0f} degrees from the CNN's vector, but "
+        f"the CNN sees the image aligned with it {seen:.0f} degrees from upright",
     )
 
 

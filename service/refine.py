@@ -39,7 +39,8 @@ different line family (e.g. a horizontal vanishing point) only if that family li
 gate of v0; refinement sharpens a prior, it does not replace it. ``bench/tune_refine.py``
 compares gates; the README says why the default stays at 30 degrees. The service calls this
 through ``service.pipeline.refine_estimate``, which searches a wider gate when this one finds
-nothing and lets the CNN confirm large corrections.
+nothing, shows every answer to the CNN, and lets the CNN choose among the axes of the room
+frame (``room_axes``) when it is far off or upside down.
 
 Frame and units: the rotation core's (``service/rotation.py``, ``CONVENTIONS.md``); vectors
 are unit 3-vectors in the input panorama's frame, angles are degrees unless a name says
@@ -518,6 +519,21 @@ def manhattan_axes(
     return float((yaw + 45.0) % 90.0 - 45.0), math.degrees(float(lengths[near].sum()))
 
 
+def room_axes(
+    segments: LineSegments, v: np.ndarray | list[float] | tuple[float, ...]
+) -> list[np.ndarray] | None:
+    """The three axes of the room frame with vertical ``v``: [v, and its two horizontal
+    vanishing directions (``manhattan_axes``)], unit vectors in the input's frame; None when
+    no segment votes for a horizontal axis."""
+    v = rc.as_unit_vector(v)
+    axes = manhattan_axes(segments, v)
+    if axes is None:
+        return None
+    to_input = rc.align_rotation(v).T
+    yaw = math.radians(axes[0])
+    return [v] + [to_input @ rc.lonlat_to_direction(yaw + turn, 0.0) for turn in (0.0, math.pi / 2)]
+
+
 def manhattan_yaw(
     image: np.ndarray | None,
     v: np.ndarray | list[float] | tuple[float, ...],
@@ -551,5 +567,6 @@ __all__ = [
     "manhattan_yaw",
     "refine_upright",
     "refinement_fields",
+    "room_axes",
     "view_rotations",
 ]

@@ -41,10 +41,31 @@ _CV2_INTERPOLATION = {
 # Source pixels each side of a sample that an interpolation kernel reads.
 _KERNEL_REACH = {"nearest": 1, "bilinear": 1, "bicubic": 2, "lanczos": 4}
 _YAW_TOLERANCE = 1e-9
-_MAP_THREADS = max(1, min(os.cpu_count() or 1, 8))
 _MAP_CHUNK_PIXELS = 1 << 19  # rows per task sized so that temporaries stay in cache
 _INT16_LIMIT = 32767  # cv2's fixed-point maps hold int16 pixel coordinates
-_map_pool = ThreadPoolExecutor(max_workers=_MAP_THREADS, thread_name_prefix="upright360-map")
+
+
+def _all_cores() -> int:
+    return max(1, min(os.cpu_count() or 1, 8))
+
+
+_map_threads = _all_cores()
+_map_pool = ThreadPoolExecutor(max_workers=_map_threads, thread_name_prefix="upright360-map")
+
+
+def set_image_threads(count: int) -> None:
+    """Threads that one resampling call (and OpenCV inside it) may use; 0: all cores, up to 8.
+
+    The default is all cores, the fastest for one image at a time. A server that already
+    computes several requests at once gains nothing from more and sets 1.
+    """
+    global _map_threads, _map_pool
+    count = count or _all_cores()
+    if count != _map_threads:
+        _map_pool.shutdown(wait=True)
+        _map_threads = count
+        _map_pool = ThreadPoolExecutor(max_workers=count, thread_name_prefix="upright360-map")
+    cv2.setNumThreads(count)
 
 
 # --------------------------------------------------------------------------------------------
@@ -318,7 +339,7 @@ def _map_rows(
 def _row_blocks(out_hw: tuple[int, int]) -> list[slice]:
     """Output row blocks for the thread pool, sized so that their temporaries stay in cache."""
     out_h, out_w = out_hw
-    count = min(out_h, max(_MAP_THREADS, out_h * out_w // _MAP_CHUNK_PIXELS))
+    count = min(out_h, max(_map_threads, out_h * out_w // _MAP_CHUNK_PIXELS))
     bounds = np.linspace(0, out_h, count + 1).astype(int)
     return [slice(a, b) for a, b in itertools.pairwise(bounds) if b > a]
 

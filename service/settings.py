@@ -10,7 +10,7 @@ from pathlib import Path
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from service.upright import DEFAULT_MODELS_DIR
+from service.upright import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
 
 
 class Settings(BaseSettings):
@@ -19,7 +19,10 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="UPRIGHT360_", protected_namespaces=())
 
     models_dir: Path = Field(DEFAULT_MODELS_DIR, description="folder of ONNX models + manifests")
-    upright_model: str = Field("upright", description="VectorUp manifest name in models_dir")
+    upright_model: str = Field(
+        DEFAULT_UPRIGHT_MODEL,
+        description="VectorUp manifest name in models_dir (upright: the float model, slower)",
+    )
     angles_model: str = Field("upright-angles", description="AnglesUp manifest name")
     depth_model: str = Field("depth", description="depth manifest name in models_dir")
     max_upload_bytes: int = Field(50_000_000, description="larger uploads get 413")
@@ -34,6 +37,12 @@ class Settings(BaseSettings):
         1,
         description="ONNX Runtime intra-op threads of the depth session (0: all cores); "
         "with one, concurrent requests use the other core",
+    )
+    image_threads: int = Field(
+        1,
+        ge=0,
+        description="threads one request's image resampling and OpenCV calls may use (0: all "
+        "cores); the service gets its parallelism from concurrent requests",
     )
     exr_mantissa_bits: int = Field(
         12,

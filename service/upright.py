@@ -20,6 +20,8 @@ from service.manifest import ModelManifest, load_manifest
 from service.sessions import create_session, run_single_output
 
 DEFAULT_MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+# The VectorUp the service runs: the int8 copy of ``upright`` (faster on CPU, see its model card)
+DEFAULT_UPRIGHT_MODEL = "upright-int8"
 TTA_SHIFT_FRACTIONS = (0.0, 0.25, 0.5, 0.75)
 
 
@@ -121,7 +123,10 @@ class UprightEstimator:
 
     @classmethod
     def from_models_dir(
-        cls, models_dir: str | Path = DEFAULT_MODELS_DIR, name: str = "upright", threads: int = 0
+        cls,
+        models_dir: str | Path = DEFAULT_MODELS_DIR,
+        name: str = DEFAULT_UPRIGHT_MODEL,
+        threads: int = 0,
     ) -> UprightEstimator:
         """Load ``<models_dir>/<name>.json`` and the ONNX file it names."""
         return cls(load_manifest(Path(models_dir) / f"{name}.json"), threads)

@@ -10,6 +10,7 @@ import sys
 import yaml
 
 from service.openapi import schema
+from service.settings import Settings
 from tests.conftest import ROOT
 from tests.test_readme import readme_commands
 
@@ -38,6 +39,12 @@ def test_compose_file_names_image_port_healthcheck_and_limits():
     assert "/readyz" in " ".join(service["healthcheck"]["test"])
     assert service["deploy"]["resources"]["limits"]["memory"]
     assert all(k.startswith("UPRIGHT360_") for k in service["environment"])
+    # every variable is a setting, and the models it names ship
+    names = {k.removeprefix("UPRIGHT360_").lower(): v for k, v in service["environment"].items()}
+    assert set(names) <= set(Settings.model_fields), set(names) - set(Settings.model_fields)
+    for key in ("upright_model", "angles_model", "depth_model"):
+        if key in names:
+            assert (ROOT / "models" / f"{names[key]}.json").is_file(), names[key]
 
 
 def test_dockerfile_runs_the_readme_commands_as_non_root():

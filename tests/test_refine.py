@@ -12,7 +12,7 @@ import pytest
 
 from service import rotation as rc
 from service import synthetic
-from service.pipeline import refine_estimate
+from service.pipeline import frame_search, refine_estimate
 from service.refine import (
     MIN_CONVERGING_LINES,
     MIN_MANHATTAN_DEG,
@@ -23,6 +23,7 @@ from service.refine import (
     manhattan_axes,
     manhattan_yaw,
     refine_upright,
+    room_axes,
 )
 from service.upright import UprightEstimator
 from tests.conftest import MODELS
@@ -367,7 +368,8 @@ def test_manhattan_support_is_large_only_at_a_room_frame():
 
 @functools.cache
 def shipped_vectorup() -> UprightEstimator:
-    return UprightEstimator.from_models_dir(MODELS, "upright", threads=1)
+    """The VectorUp the service runs."""
+    return UprightEstimator.from_models_dir(MODELS, threads=1)
 
 
 def test_a_prior_beyond_the_gate_is_refined_through_the_room_frame():
@@ -383,11 +385,13 @@ def test_a_prior_beyond_the_gate_is_refined_through_the_room_frame():
     assert result.manhattan_deg >= MIN_MANHATTAN_DEG
 
 
-def test_a_horizontal_room_axis_near_the_prior_is_refused_by_the_cnn():
+def test_a_horizontal_room_axis_near_the_prior_gives_way_to_the_axis_the_cnn_sees_upright():
     # the prior 35 degrees from a horizontal room axis (55 from the true vertical): the wide
-    # search finds that axis, and the CNN, shown the image aligned with it, says "on its side"
+    # search finds that axis, the CNN, shown the image aligned with it, says "on its side",
+    # and among the six signed axes of the room frame it sees only the true one upright
+    v = TILTS[0]
     image = tilted_room(0)
-    up_to_image = rc.align_rotation(TILTS[0]).T
+    up_to_image = rc.align_rotation(v).T
     axis_lon = math.radians(wall_yaw(0))
     v0 = up_to_image @ rc.lonlat_to_direction(axis_lon, math.radians(35.0))
     horizontal_axis = up_to_image @ rc.lonlat_to_direction(axis_lon, 0.0)
@@ -395,5 +399,72 @@ def test_a_horizontal_room_axis_near_the_prior_is_refused_by_the_cnn():
     wide = refine_upright(None, v0, max_deviation_deg=45.0, segments=segments)
     assert wide.refined and rc.angular_error_deg(wide.vector, horizontal_axis) < 1.0
     result = refine_estimate(image, v0, shipped_vectorup(), segments)
-    assert not result.refined and "from upright" in result.reason
-    np.testing.assert_allclose(result.vector, v0 / np.linalg.norm(v0))
+    assert result.refined and rc.angular_error_deg(result.vector, v) < 0.5
+    assert result.reason.startswith("room frame")
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_an_upside_down_prior_is_turned_over_by_the_room_frame(seed):
+    # a camera hanging from the ceiling, and a CNN that did not notice: 170 degrees off
+    v = TILTS[seed]
+    image = tilted_room(seed)
+    v0 = perturb(v, 170.0)
+    segments = detect_segments(image)
+    inverted = refine_upright(None, v0, segments=segments)  # the sign follows the prior
+    assert inverted.refined and rc.angular_error_deg(inverted.vector, -v) < 0.5
+    result = refine_estimate(image, v0, shipped_vectorup(), segments)
+    assert result.refined and rc.angular_error_deg(result.vector, v) < 0.5
+    assert result.reason.startswith("room frame")
+
+
+def test_room_axes_are_the_frame_of_the_room():
+    v = TILTS[1]
+    segments = detect_segments(tilted_room(1))
+    axes = room_axes(segments, perturb(v, 0.3))
+    assert axes is not None
+    gram = np.array(axes) @ np.array(axes).T
+    np.testing.assert_allclose(gram, np.eye(3), atol=1e-9)  # orthonormal
+    # the horizontal axes are the room's walls: in the upright frame at the wall's longitude
+    upright = [rc.align_rotation(v) @ a for a in axes[1:]]
+    longitudes = sorted(math.degrees(math.atan2(-u[1], u[0])) for u in upright)
+    assert any(yaw_difference(lon, wall_yaw(1)) < 1.0 for lon in longitudes)
+    assert max(abs(u[2]) for u in upright) < math.sin(math.radians(1.0))
+
+
+@pytest.mark.parametrize("name", ["constant", "noise", "clouds"])
+def test_frame_search_needs_a_room_frame(name):
+    image = lineless_images()[name]
+    assert (
+        frame_search(
+            image, rc.as_unit_vector([0.9, 0.1, -0.3]), shipped_vectorup(), detect_segments(image)
+        )
+        is None
+    )
+
+
+def test_a_tiled_ground_is_a_frame_whose_upright_axis_the_cnn_picks():
+    # the tile grid's two line families and the ground's normal: refine_upright alone finds
+    # no vertical (3 distinct lines), the CNN sees only the ground's normal upright
+    image = lineless_images()["tiled ground"]
+    v0 = rc.as_unit_vector([0.9, 0.1, -0.3])  # 139 degrees off
+    result = frame_search(image, v0, shipped_vectorup(), detect_segments(image))
+    assert result is not None and rc.angular_error_deg(result.vector, TILTS[1]) < 1.0
+    assert "kept as found" in result.reason
+
+
+def test_refinement_is_shown_to_the_cnn():
+    # a vertical found near a prior the CNN would see on its side is not taken on trust:
+    # a horizontal axis refined from a prior 12 degrees from it is replaced by the true one
+    v = TILTS[3]
+    image = tilted_room(3)
+    up_to_image = rc.align_rotation(v).T
+    axis_lon = math.radians(wall_yaw(3) + 90.0)
+    horizontal_axis = up_to_image @ rc.lonlat_to_direction(axis_lon, 0.0)
+    v0 = up_to_image @ rc.lonlat_to_direction(axis_lon, math.radians(12.0))
+    segments = detect_segments(image)
+    near = refine_upright(None, v0, segments=segments)
+    assert near.refined and rc.angular_error_deg(near.vector, horizontal_axis) < 1.0
+    model = shipped_vectorup()
+    result = refine_estimate(image, v0, model, segments)
+    assert result.refined and rc.angular_error_deg(result.vector, v) < 0.5
+    assert result.reason.startswith("room frame")

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
 
+import cv2
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -450,3 +452,17 @@ def test_perspective_view_samples_the_panorama():
         want = (d_view + 1.0) * 100.0
         assert view.shape == (40, 48, 3) and view.dtype == np.float32
         assert np.abs(view - want).max() < 2.0  # bilinear over ~1.4 degree pixels
+
+
+def test_image_threads_change_the_threads_not_the_result():
+    image = np.random.default_rng(5).integers(0, 256, (128, 256, 3), dtype=np.uint8)
+    turn = rc.align_rotation(rc.pitch_roll_to_vector(30.0, -50.0))
+    everything = rc.rotate(image, turn)
+    try:
+        rc.set_image_threads(1)
+        assert cv2.getNumThreads() == 1
+        np.testing.assert_array_equal(rc.rotate(image, turn), everything)
+    finally:
+        rc.set_image_threads(0)
+    assert cv2.getNumThreads() == min(os.cpu_count() or 1, 8)
+    np.testing.assert_array_equal(rc.rotate(image, turn), everything)

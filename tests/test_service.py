@@ -60,7 +60,7 @@ def test_upright_recovers_a_known_tilt(client, room, pitch_roll):
     q = np.array(result.rotation)
     np.testing.assert_allclose(q @ np.array(result.upright), [0, 0, 1], atol=1e-6)
     assert result.tilt_deg == pytest.approx(rc.tilt_deg(result.upright), abs=1e-6)
-    assert result.model == "vectorup" and result.input.format == "jpeg"
+    assert result.model == "vectorup-int8" and result.input.format == "jpeg"
     assert (result.input.width, result.input.height) == (1024, 512)
 
 
@@ -196,10 +196,10 @@ def test_missing_model_stops_startup_naming_the_file(tmp_path):
         running_server({"UPRIGHT360_MODELS_DIR": str(tmp_path)}, timeout_s=30),
     ):
         pass
-    assert "upright.json" in str(info.value)
+    assert "upright-int8.json" in str(info.value)  # the service's VectorUp: the int8 copy
     corrupt = tmp_path / "corrupt"
     corrupt.mkdir()
-    for name in ("upright", "upright-angles"):
+    for name in ("upright-int8", "upright-angles"):
         manifest = json.loads((MODELS / f"{name}.json").read_text())
         (corrupt / f"{name}.json").write_text(json.dumps(manifest))
         (corrupt / manifest["file"]).write_bytes(b"not an onnx graph")
@@ -208,7 +208,7 @@ def test_missing_model_stops_startup_naming_the_file(tmp_path):
         running_server({"UPRIGHT360_MODELS_DIR": str(corrupt)}, timeout_s=30),
     ):
         pass
-    assert "upright.onnx" in str(info.value)
+    assert "upright-int8.onnx" in str(info.value)
 
 
 def test_pipeline_json_depth_is_a_decodable_exr_of_the_input_size(client, room):

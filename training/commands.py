@@ -85,7 +85,30 @@ def _run_depth(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def add_quantize_upright(sub: argparse._SubParsersAction) -> None:
+    """Register ``quantize-upright`` (its module imports ONNX's quantiser only when it runs)."""
+    p = sub.add_parser(
+        "quantize-upright", help="write an int8 copy of the upright model (needs the train extra)"
+    )
+    p.add_argument("--data", default=None, help="real panoramas (SOURCES.tsv); train split used")
+    p.add_argument("--models", default=None, help="models folder (default: the shipped one)")
+    p.add_argument("--source", default="upright", help="manifest name of the float model")
+    p.add_argument("--target", default="upright-int8", help="manifest name to write")
+    p.add_argument("--real-poses", type=int, default=8, help="poses per real train panorama")
+    p.add_argument("--synthetic", type=int, default=64, help="synthetic scenes, one pose each")
+    p.add_argument("--method", choices=["minmax", "percentile"], default="minmax")
+    p.add_argument("--workdir", default=None, help="keep the calibration samples here")
+    p.set_defaults(func=_run_quantize)
+
+
+def _run_quantize(args: argparse.Namespace) -> int:
+    from training.quantize import run
+
+    return run(args)
+
+
 def add_commands(sub: argparse._SubParsersAction) -> None:
     """Register every training command."""
     add_train_upright(sub)
     add_train_depth(sub)
+    add_quantize_upright(sub)

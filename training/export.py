@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from service.manifest import write_manifest
 from service.preprocess import IMAGENET_MEAN, IMAGENET_STD
 
 
@@ -26,11 +26,6 @@ def export_onnx(model: torch.nn.Module, path: Path, hw: tuple[int, int], output:
         opset_version=17,
         dynamo=False,
     )
-
-
-def write_manifest(path: Path, manifest: dict[str, Any]) -> None:
-    """Write the manifest JSON (sorted keys, two-space indent)."""
-    path.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
 
 
 def input_spec(hw: tuple[int, int]) -> dict[str, Any]:

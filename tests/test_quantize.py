@@ -1,0 +1,76 @@
+"""The int8 upright model: the shipped one follows the float model, and the command makes one."""
+
+from __future__ import annotations
+
+import shutil
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from service import poses
+from service import rotation as rc
+from service.manifest import load_manifest
+from service.synthetic import generate
+from service.upright import DEFAULT_MODELS_DIR, UprightEstimator
+
+
+def tilted_scenes(count: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(tilted synthetic panorama at 256x512, its up vector), poses up to 60 degrees."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(count):
+        v = rc.pitch_roll_to_vector(*rng.uniform(-40, 40, 2))
+        scene = generate(seed + i, height=256, kind="indoor" if i % 3 else "outdoor").rgb
+        out.append((poses.tilt(scene, v), v))
+    return out
+
+
+def test_shipped_int8_model_follows_the_float_model():
+    manifest = load_manifest(DEFAULT_MODELS_DIR / "upright-int8.json")
+    source = load_manifest(DEFAULT_MODELS_DIR / "upright.json")
+    assert manifest.name == "vectorup-int8"
+    assert manifest.extra["quantization"]["from"] == "upright.onnx"
+    assert manifest.input == source.input and manifest.output == source.output
+    float_model = UprightEstimator.from_models_dir(DEFAULT_MODELS_DIR, "upright", 1)
+    int8_model = UprightEstimator.from_models_dir(DEFAULT_MODELS_DIR, "upright-int8", 1)
+    gaps, errors = [], []
+    for image, v in tilted_scenes(12, 4_100_000):
+        a = float_model.estimate(image).vector
+        b = int8_model.estimate(image).vector
+        gaps.append(rc.angular_error_deg(a, b))
+        errors.append((rc.angular_error_deg(a, v), rc.angular_error_deg(b, v)))
+    gaps_arr, errors_arr = np.array(gaps), np.array(errors)
+    assert np.median(gaps_arr) < 1.5 and gaps_arr.max() < 5.0, gaps_arr
+    # as accurate as the float model on scenes neither saw (both well under a random 90 deg)
+    assert np.median(errors_arr[:, 1]) < np.median(errors_arr[:, 0]) + 1.5, errors_arr
+
+
+@pytest.mark.slow
+def test_quantize_command_writes_a_working_int8_model(tmp_path):
+    from training.quantize import run
+
+    for name in ("upright.json", "upright.onnx"):
+        shutil.copy(DEFAULT_MODELS_DIR / name, tmp_path / name)
+    args = SimpleNamespace(
+        data=None,
+        models=str(tmp_path),
+        source="upright",
+        target="small-int8",
+        real_poses=0,
+        synthetic=8,
+        method="minmax",
+        workdir=str(tmp_path / "calibration"),
+    )
+    assert run(args) == 0
+    manifest = load_manifest(tmp_path / "small-int8.json")
+    assert manifest.path == tmp_path / "small-int8.onnx"
+    assert manifest.extra["quantization"]["calibration"] == "minmax, 8 tilted samples"
+    assert manifest.path.stat().st_size < 0.5 * (tmp_path / "upright.onnx").stat().st_size
+    float_model = UprightEstimator.from_models_dir(tmp_path, "upright", 1)
+    int8_model = UprightEstimator.from_models_dir(tmp_path, "small-int8", 1)
+    gaps = [
+        rc.angular_error_deg(float_model.estimate(im).vector, int8_model.estimate(im).vector)
+        for im, _ in tilted_scenes(4, 4_200_000)
+    ]
+    assert np.median(gaps) < 5.0, gaps

@@ -1,0 +1,139 @@
+"""``upright360 quantize-upright``: an int8 copy of the upright model for fast CPU inference.
+
+Static quantisation with ONNX Runtime (QDQ format): weights int8 per output channel,
+activations uint8 with ranges calibrated on tilted panoramas exactly like the training samples
+(``training.upright_data``: real panoramas of the *training* split, never the validation split,
+and synthetic scenes, tilted to a Fibonacci lattice of poses at full resolution, then
+area-downscaled) and normalised by the service's own preprocessing. The manifest is the source
+model's with a new name, file and a ``quantization`` block; the input and output are unchanged.
+The first convolution (it sees the normalised pixels) and the regression layer stay float32,
+which keeps the int8 answers closer to the float model's at no cost in speed. CPUs with int8
+dot-product instructions (AVX-512 VNNI, AMX) run it much faster (``bench/bench_upright.py``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import onnx
+from onnxruntime.quantization import (
+    CalibrationDataReader,
+    CalibrationMethod,
+    QuantFormat,
+    QuantType,
+    quant_pre_process,
+    quantize_static,
+)
+
+from service import preprocess
+from service.datasets import real_panoramas, split_real
+from service.manifest import load_manifest, write_manifest
+from service.upright import DEFAULT_MODELS_DIR
+from training.upright_data import build_pose_cache, real_sources, synthetic_sources
+
+CALIBRATION_SEED = 777  # a lattice of its own, not the training or evaluation poses
+# first synthetic seed (the upright training's start at 1e6, tune_refine's at 2e6, eval-depth's 4e6)
+CALIBRATION_SCENES = 6_000_000
+
+
+class _Batches(CalibrationDataReader):
+    """Feeds normalised NCHW float32 batches to ONNX Runtime's calibrator."""
+
+    def __init__(self, batches: list[np.ndarray], input_name: str) -> None:
+        self._batches = iter(batches)
+        self._input_name = input_name
+
+    def get_next(self) -> dict[str, np.ndarray] | None:
+        batch = next(self._batches, None)
+        return None if batch is None else {self._input_name: batch}
+
+
+def calibration_images(
+    data: str | None, real_poses: int, synthetic: int, hw: tuple[int, int], workdir: Path
+) -> np.ndarray:
+    """(N, H, W, 3) uint8 tilted samples: ``real_poses`` per training-split panorama of
+    ``data`` (if given) and one per synthetic scene."""
+    sources = synthetic_sources(synthetic, CALIBRATION_SCENES, 512)
+    if data:
+        train, _ = split_real(real_panoramas(data))
+        sources = real_sources(train) + sources
+    real = sources[: len(sources) - synthetic]
+    parts = []
+    if real:
+        cache = build_pose_cache(workdir / "real", real, real_poses, hw, CALIBRATION_SEED, "real")
+        parts.append(np.asarray(cache.images))
+    if synthetic:
+        cache = build_pose_cache(
+            workdir / "synthetic", sources[len(real) :], 1, hw, CALIBRATION_SEED, "synthetic"
+        )
+        parts.append(np.asarray(cache.images))
+    return np.concatenate(parts)
+
+
+def quantize_upright(
+    models_dir: Path,
+    source: str,
+    target: str,
+    images: np.ndarray,
+    method: str = "minmax",
+    batch_size: int = 8,
+) -> Path:
+    """Write ``<models_dir>/<target>.onnx`` and its manifest from ``<source>.json``; returns
+    the manifest's path. ``images``: uint8 calibration samples at the model's input size."""
+    manifest = load_manifest(models_dir / f"{source}.json")
+    spec = manifest.input
+    normalised = preprocess.normalise(images, spec.mean, spec.std)
+    batches = [normalised[i : i + batch_size] for i in range(0, len(normalised), batch_size)]
+    out = models_dir / f"{target}.onnx"
+    methods = {"minmax": CalibrationMethod.MinMax, "percentile": CalibrationMethod.Percentile}
+    with tempfile.TemporaryDirectory() as tmp:
+        prepared = Path(tmp) / "prepared.onnx"
+        quant_pre_process(str(manifest.path), str(prepared))
+        convolutions = [n.name for n in onnx.load(str(prepared)).graph.node if n.op_type == "Conv"]
+        quantize_static(
+            str(prepared),
+            str(out),
+            _Batches(batches, spec.name),
+            quant_format=QuantFormat.QDQ,
+            per_channel=True,
+            activation_type=QuantType.QUInt8,
+            weight_type=QuantType.QInt8,
+            calibrate_method=methods[method],
+            nodes_to_exclude=[convolutions[0], convolutions[-1]],
+        )
+    target_manifest = models_dir / f"{target}.json"
+    write_manifest(
+        target_manifest,
+        {
+            **manifest.to_json(),
+            "name": f"{manifest.name}-int8",
+            "file": out.name,
+            "quantization": {
+                "from": manifest.path.name,
+                "format": "QDQ, int8 weights per channel, uint8 activations; the first "
+                "convolution and the regression layer stay float32",
+                "calibration": f"{method}, {len(images)} tilted samples",
+            },
+        },
+    )
+    return target_manifest
+
+
+def run(args: argparse.Namespace) -> int:
+    """The ``quantize-upright`` command (arguments in ``training.commands``)."""
+    models_dir = Path(args.models or DEFAULT_MODELS_DIR)
+    hw = load_manifest(models_dir / f"{args.source}.json").input
+    with tempfile.TemporaryDirectory() as tmp:
+        images = calibration_images(
+            args.data,
+            args.real_poses,
+            args.synthetic,
+            (hw.height, hw.width),
+            Path(args.workdir or tmp),
+        )
+        manifest = quantize_upright(models_dir, args.source, args.target, images, args.method)
+    print(f"wrote {manifest} and its ONNX file ({len(images)} calibration samples)")
+    return 0
