@@ -1,11 +1,12 @@
 """Choose the refinement's gate on the training panoramas, never on the validation split.
 
 Tilts every panorama of ``--split`` (default: train) to ``--poses`` Fibonacci poses (the same
-``poses.dealt_poses`` as eval-upright, another seed), runs the shipped VectorUp with the 8-view
-augmentation, detects the line segments once per sample, then refines with every gate of
-``--gates`` (the search radius around the CNN's vector, degrees). Prints, per gate, the share
-under 5 degrees, the share made worse by more than 2 degrees than the CNN, and the share
-refined. The README says how this table and the validation split set the default gate.
+``poses.dealt_poses`` as eval-upright, another seed), runs the service's VectorUp (the int8
+copy; ``--upright-model upright`` for the float model) with the 8-view augmentation, detects
+the line segments once per sample, then refines with every gate of ``--gates`` (the search
+radius around the CNN's vector, degrees). Prints, per gate, the share under 5 degrees, the
+share made worse by more than 2 degrees than the CNN, and the share refined. The README says
+how this table and the validation split set the default gate.
 ``--synthetic N`` uses N synthetic rooms that the upright model never saw (seeds from
 2,000,000; its training scenes start at 1,000,000, eval-depth's at 4,000,000) instead, one
 pose each with pitch in [-90, 90] and roll in [-180, 180] as in eval-depth.
@@ -18,7 +19,7 @@ the wide search and the CNN's check) against priors further off than the CNN usu
 true vector turned by a random angle in 30-45 degrees (beyond the gate; the wide search
 should recover the vertical) and in 50-88 degrees (a horizontal room axis can then lie near
 the prior: corrections over 20 degrees onto it must be refused by the CNN's check, smaller
-ones are not checked and show up as "worse"). ``refine_estimate`` runs the shipped CNN on
+ones are not checked and show up as "worse"). ``refine_estimate`` runs the same CNN on
 the candidate's aligned image.
 
     python bench/tune_refine.py --synthetic 120 --far-priors

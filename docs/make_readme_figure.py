@@ -3,7 +3,7 @@
     python docs/make_readme_figure.py [--image PATH] [--pitch 25 --roll -15]
 
 The tilted input is I_v(d) = I(Q(v) d); the aligned version is rotate(I_v, Q(v_hat)) with v_hat
-the up vector given by ``--estimate`` (``known``: the true v; ``model``: the shipped VectorUp
+the up vector given by ``--estimate`` (``known``: the true v; ``model``: the service's VectorUp
 with TTA and the vanishing-point refinement, as the service runs it).
 """
 
