@@ -22,7 +22,7 @@ from service.datasets import real_panoramas, split_real
 from service.pipeline import refine_estimate
 from service.progress import progress
 from service.refine import detect_segments
-from service.upright import DEFAULT_MODELS_DIR, UprightEstimator
+from service.upright import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL, UprightEstimator
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
 PITCH_EDGES = np.linspace(-90, 90, 13)  # 15 degree cells
@@ -44,8 +44,8 @@ VARIANTS = {
     "vectorup": Variant("VectorUp", "upright", False),
     "vectorup-tta": Variant("VectorUp + TTA", "upright", True),
     "vectorup-tta-refine": Variant("VectorUp + TTA + lines", "upright", True, True),
-    "int8-tta": Variant("VectorUp int8 + TTA", "upright-int8", True),
-    "int8-tta-refine": Variant("VectorUp int8 + TTA + lines", "upright-int8", True, True),
+    "int8-tta": Variant("VectorUp int8 + TTA", DEFAULT_UPRIGHT_MODEL, True),
+    "int8-tta-refine": Variant("VectorUp int8 + TTA + lines", DEFAULT_UPRIGHT_MODEL, True, True),
     "anglesup": Variant("AnglesUp", "upright-angles", False),
     "anglesup-tta": Variant("AnglesUp + TTA", "upright-angles", True),
 }

@@ -70,7 +70,8 @@ def frame_search(
     the six signed axes and shown to the CNN (one view each). The axis it sees under
     ``UPRIGHT_CHECK_DEG`` from upright, with every other axis at least ``FRAME_MARGIN_DEG``
     further, wins and is polished by ``refine_upright`` around it (kept as found if that
-    refuses). None without such a frame or without a clear winner.
+    refuses). None without such a frame or without a clear winner. ``image``: the panorama
+    at any size (``model.model_input`` of it is shown to the CNN; pass that to resize once).
     """
     found = refine_upright(
         None,
@@ -101,7 +102,11 @@ def frame_search(
 
 
 def refine_estimate(
-    image: np.ndarray, v0: np.ndarray, model: UprightEstimator, segments: LineSegments
+    image: np.ndarray,
+    v0: np.ndarray,
+    model: UprightEstimator,
+    segments: LineSegments,
+    model_input: np.ndarray | None = None,
 ) -> Refinement:
     """The CNN's vector ``v0`` sharpened by the vertical vanishing point of ``segments``.
 
@@ -116,8 +121,10 @@ def refine_estimate(
     When nothing was found, or the CNN sees the vertical found on its side, ``frame_search``
     lets the CNN choose among the axes of the room frame; failing that, the vertical found
     within ``CHECKED_CORRECTION_DEG`` stays, and otherwise v0 is kept.
-    ``Refinement.reason`` says which of these answered.
+    ``Refinement.reason`` says which of these answered. ``model_input``: ``image`` at the
+    model's input size, if the caller has it already (the CNN's checks use it).
     """
+    small = model.model_input(image) if model_input is None else model_input
     candidate = refine_upright(image, v0, segments=segments)
     if not candidate.refined:
         wide = refine_upright(
@@ -132,7 +139,7 @@ def refine_estimate(
             candidate = wide
     seen = math.nan
     if candidate.refined:
-        seen = seen_tilt_deg(model, model.model_input(image), candidate.vector)
+        seen = seen_tilt_deg(model, small, candidate.vector)
         if seen < UPRIGHT_CHECK_DEG:
             if candidate.correction_deg <= CHECKED_CORRECTION_DEG:
                 return candidate
@@ -141,7 +148,7 @@ def refine_estimate(
                 reason=f"refined {candidate.correction_deg:.0f} degrees from the CNN's vector; "
                 f"the CNN sees the result {seen:.0f} degrees tilted",
             )
-    frame = frame_search(image, v0, model, segments)
+    frame = frame_search(small, v0, model, segments)
     if frame is not None:
         return frame
     if not candidate.refined:
@@ -173,9 +180,10 @@ def estimate_upright(
         estimate = model.estimate(image, augment=augment)
         return UprightResult(estimate.vector, estimate, None, estimate.confidence, 0.0)
     segments = _line_pool.submit(detect_segments, image)
-    estimate = model.estimate(image, augment=augment)
+    model_input = model.model_input(image)  # resized once, for the CNN's estimate and checks
+    estimate = model.estimate(model_input, augment=augment)
     start = time.perf_counter()
-    refinement = refine_estimate(image, estimate.vector, model, segments.result())
+    refinement = refine_estimate(image, estimate.vector, model, segments.result(), model_input)
     refine_ms = (time.perf_counter() - start) * 1000.0
     confidence = estimate.confidence
     if refinement.refined:

@@ -48,7 +48,10 @@ class UprightResponse(BaseModel):
         description="how the lines refined the vector, or why the model's vector was kept "
         "(e.g. too few line segments); null when refinement was off or the caller gave the vector"
     )
-    model: str = Field(description="vectorup, anglesup, or caller (the vector was given)")
+    model: str = Field(
+        description="name of the model's manifest (e.g. vectorup-int8, anglesup), or caller "
+        "(the vector was given)"
+    )
     input: InputInfo
     timings_ms: dict[str, float]
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from service.upright import DEFAULT_UPRIGHT_MODEL
+
 
 def _size(text: str) -> tuple[int, int]:
     width, height = (int(x) for x in text.lower().split("x"))
@@ -93,7 +95,9 @@ def add_quantize_upright(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--data", default=None, help="real panoramas (SOURCES.tsv); train split used")
     p.add_argument("--models", default=None, help="models folder (default: the shipped one)")
     p.add_argument("--source", default="upright", help="manifest name of the float model")
-    p.add_argument("--target", default="upright-int8", help="manifest name to write")
+    p.add_argument(
+        "--target", default=DEFAULT_UPRIGHT_MODEL, help="manifest name to write (the service's)"
+    )
     p.add_argument("--real-poses", type=int, default=8, help="poses per real train panorama")
     p.add_argument("--synthetic", type=int, default=64, help="synthetic scenes, one pose each")
     p.add_argument("--method", choices=["minmax", "percentile"], default="minmax")

@@ -56,21 +56,16 @@ def calibration_images(
 ) -> np.ndarray:
     """(N, H, W, 3) uint8 tilted samples: ``real_poses`` per training-split panorama of
     ``data`` (if given) and one per synthetic scene."""
-    sources = synthetic_sources(synthetic, CALIBRATION_SCENES, 512)
+    sets = [("synthetic", synthetic_sources(synthetic, CALIBRATION_SCENES, 512), 1)]
     if data:
         train, _ = split_real(real_panoramas(data))
-        sources = real_sources(train) + sources
-    real = sources[: len(sources) - synthetic]
-    parts = []
-    if real:
-        cache = build_pose_cache(workdir / "real", real, real_poses, hw, CALIBRATION_SEED, "real")
-        parts.append(np.asarray(cache.images))
-    if synthetic:
-        cache = build_pose_cache(
-            workdir / "synthetic", sources[len(real) :], 1, hw, CALIBRATION_SEED, "synthetic"
-        )
-        parts.append(np.asarray(cache.images))
-    return np.concatenate(parts)
+        sets.insert(0, ("real", real_sources(train), real_poses))
+    caches = [
+        build_pose_cache(workdir / name, sources, count, hw, CALIBRATION_SEED, name)
+        for name, sources, count in sets
+        if sources and count
+    ]
+    return np.concatenate([np.asarray(cache.images) for cache in caches])
 
 
 def quantize_upright(
