@@ -1,6 +1,8 @@
 """Service latency, throughput and memory, against a real ``upright360 serve`` on loopback.
 
-- /upright on a 2048x1024 JPEG: p50 / p90 latency with one client (TTA on, the default);
+- /upright on a 2048x1024 JPEG: p50 / p90 latency with one client (TTA on, the default), for a
+  tilted room (the lines refine the CNN's exact views) and for a scene without lines (ground
+  and sky: the CNN's horizon views answer too);
 - /pipeline on a 2048x1024 JPEG: p50 with one client; throughput with 1 and 4 clients (12
   requests from one client, then 6 from each of 4, repeated ``--rounds`` times; medians),
   with the CPU time per request of the server and of this client process;
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import dataclasses
 import io
 import os
 import statistics
@@ -28,15 +31,24 @@ import numpy as np
 from service import imageio, rotation
 from service.localserver import ROOT, running_server
 from service.settings import Settings
-from service.synthetic import generate
+from service.synthetic import describe, generate, render
+
+BARE_SEED = 0  # its ground has no tile grid (seed 3's is refined as a room frame)
 
 
-def panorama_jpeg(height: int, seed: int = 3) -> bytes:
-    """A tilted synthetic room as JPEG (rendered at 1024x512 and resized for big sizes)."""
+def panorama_jpeg(height: int, seed: int = 3, lines: bool = True) -> bytes:
+    """A tilted synthetic room as JPEG (rendered at 1024x512 and resized for big sizes), or
+    without ``lines`` an outdoor scene with every object removed (ground and sky)."""
     from service.preprocess import resize_for_model
 
-    room = generate(seed, height=min(height, 512), kind="indoor").rgb
-    tilted = rotation.rotate(room, rotation.align_rotation(rotation.pitch_roll_to_vector(20, 30)).T)
+    if lines:
+        scene = generate(seed, height=min(height, 512), kind="indoor").rgb
+    else:
+        bare = dataclasses.replace(describe(seed, "outdoor"), prisms=[], spheres=[])
+        scene = render(bare, min(height, 512)).rgb
+    tilted = rotation.rotate(
+        scene, rotation.align_rotation(rotation.pitch_roll_to_vector(20, 30)).T
+    )
     return imageio.encode_image(resize_for_model(tilted, (height, 2 * height)), ".jpg", 90)
 
 
@@ -119,11 +131,15 @@ def main() -> None:
     env = {"UPRIGHT360_MODELS_DIR": str(ROOT / "models")}
     with running_server(env) as (url, pid):
         up = latencies(url, "/upright", body, args.requests)
-        pipe = latencies(url, "/pipeline", body, args.requests)
-        print(
-            f"/upright 2048x1024 JPEG, 1 client:  p50 {statistics.median(up):7.1f} ms  "
-            f"p90 {np.percentile(up, 90):7.1f} ms"
+        up_bare = latencies(
+            url, "/upright", panorama_jpeg(1024, BARE_SEED, lines=False), args.requests
         )
+        pipe = latencies(url, "/pipeline", body, args.requests)
+        for label, times in (("", up), (" without lines", up_bare)):
+            print(
+                f"/upright 2048x1024 JPEG{label}, 1 client:  p50 {statistics.median(times):7.1f} "
+                f"ms  p90 {np.percentile(times, 90):7.1f} ms"
+            )
         print(
             f"/pipeline 2048x1024 JPEG, 1 client: p50 {statistics.median(pipe):7.1f} ms  "
             f"p90 {np.percentile(pipe, 90):7.1f} ms"

@@ -1,11 +1,13 @@
-"""Upright model latency on this CPU: one forward pass, and the 8-view TTA estimate.
+"""Upright model latency on this CPU: one forward pass, and the TTA estimates.
 
     python bench/bench_upright.py [--repeats 30] [--threads 0]
 
 For the float VectorUp (``upright``), its int8 copy (``upright-int8``, the service's default)
 and AnglesUp, each at its manifest's input size. The TTA figure is
-``UprightEstimator.estimate`` on an image already at that size (8 views in one batch, mapped
-back and combined); the resize from a full panorama is excluded.
+``UprightEstimator.estimate`` on an image already at that size: the service's horizon views
+(a first single view, then 8 rotated views in one batch, mapped back and combined) and the
+exact views (4 column shifts x 2 mirrors in one batch); the resize from a full panorama is
+excluded.
 """
 
 from __future__ import annotations
@@ -29,10 +31,14 @@ def main() -> None:
         h, w = estimator.input_hw
         image = np.random.default_rng(0).integers(0, 256, (h, w, 3), dtype=np.uint8)
         single = median_ms(lambda e=estimator, i=image: e.predict(i[None]), args.repeats)
-        tta = median_ms(lambda e=estimator, i=image: e.estimate(i, augment=True), args.repeats)
+        tta = median_ms(lambda e=estimator, i=image: e.estimate(i), args.repeats)
+        exact = median_ms(
+            lambda e=estimator, i=image: e.estimate(i, exact_views=True), args.repeats
+        )
         print(
             f"{estimator.manifest.name}: {w}x{h} forward {single:6.1f} ms, "
-            f"8-view TTA estimate {tta:6.1f} ms (median of {args.repeats})"
+            f"TTA horizon views {tta:6.1f} ms, exact views {exact:6.1f} ms "
+            f"(medians of {args.repeats})"
         )
     print(f"onnxruntime {ort.__version__}, threads {args.threads or 'default'}")
 

@@ -2,10 +2,12 @@
 
 Tilts every panorama of ``--split`` (default: train) to ``--poses`` Fibonacci poses (the same
 ``poses.dealt_poses`` as eval-upright, another seed), runs the service's VectorUp (the int8
-copy; ``--upright-model upright`` for the float model) with the 8-view augmentation, detects
-the line segments once per sample, then refines with every gate of ``--gates`` (the search
-radius around the CNN's vector, degrees). Prints, per gate, the share under 5 degrees, the
-share made worse by more than 2 degrees than the CNN, and the share refined. The README says
+copy; ``--upright-model upright`` for the float model) with both view sets of its test-time
+augmentation, detects the line segments once per sample, then refines with every gate of
+``--gates`` (the search radius around the exact views' vector, degrees), keeping the horizon
+views' vector where nothing is refined, as the service does. Prints, per gate, the share
+under 5 degrees, the share made worse by more than 2 degrees than the CNN (its horizon
+views), and the share refined. The README says
 how this table and the validation split set the default gate.
 ``--synthetic N`` uses N synthetic rooms that the upright model never saw (seeds from
 2,000,000; its training scenes start at 1,000,000, eval-depth's at 4,000,000) instead, one
@@ -78,26 +80,34 @@ def main() -> None:
     if args.far_priors:
         far_priors(args, estimator)
         return
-    samples = []  # (truth, kind, CNN vector, segments); the image is only needed for them
+    # (truth, kind, exact views' vector: the lines' search centre, horizon views' vector: the
+    # answer when they refine nothing, segments); the image is only needed for them
+    samples = []
     for truth, kind, tilted in tilted_samples(args):  # one full-size image at a time
-        v0 = estimator.estimate(tilted).vector
-        samples.append((truth, kind, v0, detect_segments(tilted)))
+        small = estimator.model_input(tilted)
+        prior = estimator.estimate(small, exact_views=True).vector
+        samples.append(
+            (truth, kind, prior, estimator.estimate(small).vector, detect_segments(tilted))
+        )
     source = f"{args.synthetic} synthetic rooms" if args.synthetic else f"the {args.split} split"
-    model_errors = np.array([rotation.angular_error_deg(s[2], s[0]) for s in samples])
+    truths = [s[0] for s in samples]
+    model_errors = np.array([rotation.angular_error_deg(s[3], s[0]) for s in samples])
+    prior_errors = np.array([rotation.angular_error_deg(s[2], s[0]) for s in samples])
     kinds = np.array([s[1] for s in samples])
     print(
         f"{len(samples)} samples of {source}; CNN + TTA alone: "
-        f"{np.mean(model_errors < 5):.1%} under 5 deg, median {np.median(model_errors):.2f}"
+        f"{np.mean(model_errors < 5):.1%} under 5 deg, median {np.median(model_errors):.2f} "
+        f"(exact views: {np.mean(prior_errors < 5):.1%}, {np.median(prior_errors):.2f})"
     )
     print(f"{'gate':>6} {'<5':>7} {'indoor<5':>9} {'outdoor<5':>10} {'worse>2':>8} {'refined':>8}")
     for gate in args.gates:
         results = [
-            refine_upright(None, v0, max_deviation_deg=gate, segments=segments)
-            for _, _, v0, segments in samples
+            refine_upright(None, prior, max_deviation_deg=gate, segments=segments)
+            for _, _, prior, _, segments in samples
         ]
-        truths = [s[0] for s in samples]
+        answers = [r.vector if r.refined else s[3] for r, s in zip(results, samples, strict=True)]
         errors = np.array(
-            [rotation.angular_error_deg(r.vector, t) for r, t in zip(results, truths, strict=True)]
+            [rotation.angular_error_deg(a, t) for a, t in zip(answers, truths, strict=True)]
         )
         by_kind = {
             kind: f"{np.mean(errors[kinds == kind] < 5):.1%}" if np.any(kinds == kind) else "-"

@@ -19,9 +19,8 @@ import numpy as np
 
 from service import plots, poses, rotation
 from service.datasets import real_panoramas, split_real
-from service.pipeline import refine_estimate
+from service.pipeline import estimate_upright
 from service.progress import progress
-from service.refine import detect_segments
 from service.upright import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL, UprightEstimator
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
@@ -32,17 +31,20 @@ MIN_CELL_SAMPLES = 3
 
 @dataclass(frozen=True)
 class Variant:
-    """One evaluated configuration: a model and whether test-time augmentation is on."""
+    """One evaluated configuration: a model, whether test-time augmentation is on (the
+    horizon views, or the exact shift/mirror views), and whether the lines refine it."""
 
     label: str
     model: str
     augment: bool
     refine: bool = False
+    exact_views: bool = False
 
 
 VARIANTS = {
     "vectorup": Variant("VectorUp", "upright", False),
     "vectorup-tta": Variant("VectorUp + TTA", "upright", True),
+    "vectorup-exact-tta": Variant("VectorUp + exact TTA", "upright", True, exact_views=True),
     "vectorup-tta-refine": Variant("VectorUp + TTA + lines", "upright", True, True),
     "int8-tta": Variant("VectorUp int8 + TTA", DEFAULT_UPRIGHT_MODEL, True),
     "int8-tta-refine": Variant("VectorUp int8 + TTA + lines", DEFAULT_UPRIGHT_MODEL, True, True),
@@ -135,16 +137,19 @@ def evaluate(args: argparse.Namespace) -> dict:
         tilted = poses.tilt(current[1], v)
         truth.append(v)
         kinds.append(paths[i][1])
-        estimates = {}  # (model, augment) -> the CNN's vector, shared by the variants
+        estimates = {}  # (model, augment, exact) -> the CNN's vector, shared by the variants
         for variant in variants:
-            key = (variant.model, variant.augment)
+            key = (variant.model, variant.augment, variant.exact_views)
             if key not in estimates:
-                estimates[key] = estimators[variant.model].estimate(tilted, variant.augment).vector
+                estimator = estimators[variant.model]
+                estimates[key] = estimator.estimate(
+                    tilted, variant.augment, variant.exact_views
+                ).vector
             vector = estimates[key]
             if variant.refine:  # as the service does; lines from the full-size tilted image
                 model_errors[variant.label].append(rotation.angular_error_deg(vector, v))
                 model = estimators[variant.model]
-                vector = refine_estimate(tilted, vector, model, detect_segments(tilted)).vector
+                vector = estimate_upright(tilted, model, variant.augment).vector
             errors[variant.label].append(rotation.angular_error_deg(vector, v))
     truth_arr, kinds_arr = np.array(truth), np.array(kinds)
     results = {
@@ -239,6 +244,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=[
             "vectorup",
             "vectorup-tta",
+            "vectorup-exact-tta",
             "vectorup-tta-refine",
             "int8-tta",
             "int8-tta-refine",

@@ -40,8 +40,10 @@ FRAME_MARGIN_DEG = 15.0  # frame_search: the CNN's choice of axis must be this m
 class UprightResult:
     """The learned estimate, its optional line-based refinement, and the vector to use.
 
-    ``confidence`` combines both sources: 1 - (1 - model)(1 - lines) when the lines refined
-    the vector, the model's alone otherwise (None without augmentation).
+    ``estimate``: the CNN's estimate behind ``vector``: the exact views' one that the lines
+    refined, or else the horizon views' one (``estimate_upright``). ``confidence`` combines
+    both sources: 1 - (1 - model)(1 - lines) when the lines refined the vector, the model's
+    alone otherwise (None without augmentation).
     """
 
     vector: np.ndarray
@@ -173,23 +175,31 @@ def estimate_upright(
 ) -> UprightResult:
     """f_u(I): the CNN's up vector (with TTA), sharpened by vanishing points when ``refine``.
 
-    The line segments do not depend on the CNN's answer, so they are detected on another
-    thread while the CNN runs; ``refine_ms`` is the time spent after the CNN returned.
+    The lines search around the CNN's estimate from the exact views (column shifts and
+    mirrors): less accurate on average than the horizon views, but less often far off, and
+    the search needs its vertical within its gate. When they refine nothing, the answer is
+    the horizon views' estimate (without ``refine`` too); ``estimate.inference_ms`` then
+    counts both. The line segments do not depend on the CNN's answer, so they are detected
+    on another thread while the CNN runs; ``refine_ms`` is the time ``refine_estimate`` took.
     """
     if not refine:
         estimate = model.estimate(image, augment=augment)
         return UprightResult(estimate.vector, estimate, None, estimate.confidence, 0.0)
     segments = _line_pool.submit(detect_segments, image)
-    model_input = model.model_input(image)  # resized once, for the CNN's estimate and checks
-    estimate = model.estimate(model_input, augment=augment)
+    model_input = model.model_input(image)  # resized once, for the CNN's estimates and checks
+    prior = model.estimate(model_input, augment=augment, exact_views=True)
     start = time.perf_counter()
-    refinement = refine_estimate(image, estimate.vector, model, segments.result(), model_input)
+    refinement = refine_estimate(image, prior.vector, model, segments.result(), model_input)
     refine_ms = (time.perf_counter() - start) * 1000.0
-    confidence = estimate.confidence
-    if refinement.refined:
-        model_part = 0.0 if confidence is None else confidence
-        confidence = 1.0 - (1.0 - model_part) * (1.0 - refinement.confidence)
-    return UprightResult(refinement.vector, estimate, refinement, confidence, refine_ms)
+    if not refinement.refined:
+        if augment:
+            horizon = model.estimate(model_input)
+            total_ms = prior.inference_ms + horizon.inference_ms
+            prior = dataclasses.replace(horizon, inference_ms=total_ms)
+        return UprightResult(prior.vector, prior, refinement, prior.confidence, refine_ms)
+    model_part = 0.0 if prior.confidence is None else prior.confidence
+    confidence = 1.0 - (1.0 - model_part) * (1.0 - refinement.confidence)
+    return UprightResult(refinement.vector, prior, refinement, confidence, refine_ms)
 
 
 @dataclass

@@ -1,10 +1,13 @@
-"""Upright-vector estimation with an ONNX model and exact test-time augmentation.
+"""Upright-vector estimation with an ONNX model and test-time augmentation.
 
-The model sees the panorama resized to its manifest's input size. Test-time augmentation runs
-it on column shifts (exact yaw rotations) and left-right mirrors of that input, maps each
-prediction back to the input's frame analytically (``rotation.column_shift_rotation``,
-``rotation.MIRROR``), and combines them robustly. Vectors are unit length in the frame of
-CONVENTIONS.md; angles in degrees.
+The model sees the panorama resized to its manifest's input size. Test-time augmentation
+shows it several rotated copies of that input, maps each prediction back to the input's frame
+analytically, and combines them robustly. Two view sets: the *horizon views* (the default)
+rotate the input so that the model's first, single-view estimate lies on the horizon, at 8
+azimuths 45 degrees apart (the CNN is most accurate there, and each view is a genuinely
+different rotation); the *exact views* (the paper's) are 4 column shifts (exact yaw
+rotations) x 2 left-right mirrors, ``rotation.column_shift_rotation`` and ``rotation.MIRROR``.
+Vectors are unit length in the frame of CONVENTIONS.md; angles in degrees.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ DEFAULT_MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 # The VectorUp the service runs: the int8 copy of ``upright`` (faster on CPU, see its model card)
 DEFAULT_UPRIGHT_MODEL = "upright-int8"
 TTA_SHIFT_FRACTIONS = (0.0, 0.25, 0.5, 0.75)
+HORIZON_VIEW_AZIMUTHS_DEG = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
 
 
 @dataclass(frozen=True)
@@ -71,7 +75,7 @@ def vector_to_polar_azimuth(vectors: np.ndarray) -> np.ndarray:
     return np.stack([polar, azimuth], axis=-1)
 
 
-def augmented_views(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def shift_mirror_views(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The 4 column shifts x 2 mirrors of an (H, W, 3) model input.
 
     Returns (views (8, H, W, 3), back (8, 3, 3)) with ``back[k] @ v_view = v_input``.
@@ -86,6 +90,21 @@ def augmented_views(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             views.append(shifted[:, ::-1] if mirrored else shifted)
             forward = rotation.MIRROR @ to_view if mirrored else to_view
             back.append(np.linalg.inv(forward))
+    return np.stack(views), np.stack(back)
+
+
+def horizon_views(image: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """An (H, W, 3) model input rotated so that the direction ``v`` lies on the horizon, at
+    each azimuth of ``HORIZON_VIEW_AZIMUTHS_DEG`` (bilinear, at the input's size).
+
+    Returns (views (8, H, W, 3), back (8, 3, 3)) with ``back[k] @ v_view = v_input``.
+    """
+    views, back = [], []
+    for azimuth in HORIZON_VIEW_AZIMUTHS_DEG:
+        target = rotation.lonlat_to_direction(np.radians(azimuth), 0.0)
+        forward = rotation.align_rotation(target).T @ rotation.align_rotation(v)  # v -> target
+        views.append(rotation.rotate(image, forward))
+        back.append(forward.T)
     return np.stack(views), np.stack(back)
 
 
@@ -149,12 +168,19 @@ class UprightEstimator:
             raw = polar_azimuth_to_vector(raw)
         return raw / np.linalg.norm(raw, axis=1, keepdims=True).clip(1e-12)
 
-    def estimate(self, image: np.ndarray, augment: bool = True) -> UprightEstimate:
-        """The up vector of a panorama (any size, 2:1); ``augment`` = 8-view TTA."""
+    def estimate(
+        self, image: np.ndarray, augment: bool = True, exact_views: bool = False
+    ) -> UprightEstimate:
+        """The up vector of a panorama (any size, 2:1); ``augment`` = 8-view TTA, the horizon
+        views around a first single-view estimate (9 passes), or ``exact_views`` (8)."""
         model_input = self.model_input(image)
         start = time.perf_counter()
         if augment:
-            views, back = augmented_views(model_input)
+            if exact_views:
+                views, back = shift_mirror_views(model_input)
+            else:
+                first = self.predict(model_input[None])[0]
+                views, back = horizon_views(model_input, first)
             vectors = np.einsum("kij,kj->ki", back, self.predict(views))
             vector, spread, flipped = combine_views(vectors)
         else:

@@ -12,7 +12,7 @@ import pytest
 
 from service import rotation as rc
 from service import synthetic
-from service.pipeline import frame_search, refine_estimate
+from service.pipeline import estimate_upright, frame_search, refine_estimate
 from service.refine import (
     MIN_CONVERGING_LINES,
     MIN_MANHATTAN_DEG,
@@ -468,3 +468,19 @@ def test_refinement_is_shown_to_the_cnn():
     result = refine_estimate(image, v0, model, segments)
     assert result.refined and rc.angular_error_deg(result.vector, v) < 0.5
     assert result.reason.startswith("room frame")
+
+
+def test_the_lines_refine_the_exact_views_and_line_free_scenes_get_the_horizon_views():
+    model = shipped_vectorup()
+    bare = tilted(bare_outdoor(5), TILTS[2])  # ground and sky: nothing to refine
+    small = model.model_input(bare)
+    result = estimate_upright(bare, model)
+    assert not result.refinement.refined
+    np.testing.assert_allclose(result.vector, model.estimate(small).vector, atol=1e-9)
+    exact = model.estimate(small, exact_views=True).vector
+    assert rc.angular_error_deg(exact, result.vector) > 0.5  # the two view sets do differ
+    room = tilted_room(0)
+    result = estimate_upright(room, model)
+    assert result.refinement.refined
+    prior = model.estimate(model.model_input(room), exact_views=True).vector
+    np.testing.assert_allclose(result.estimate.vector, prior, atol=1e-9)

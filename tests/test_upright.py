@@ -41,9 +41,9 @@ def spot_direction(image: np.ndarray) -> np.ndarray:
     return rc.as_unit_vector((d * w[..., None]).sum(axis=(0, 1)))
 
 
-def test_augmented_views_map_predictions_back_to_the_input_frame():
+def test_shift_mirror_views_map_predictions_back_to_the_input_frame():
     v = rc.as_unit_vector([0.5, 0.3, 0.81])
-    views, back = upright.augmented_views(spot_image(v))
+    views, back = upright.shift_mirror_views(spot_image(v))
     assert views.shape == (8, 64, 128, 3) and back.shape == (8, 3, 3)
     mapped = np.array([b @ spot_direction(view) for view, b in zip(views, back, strict=True)])
     errors = rc.angular_error_deg(mapped, v)
@@ -51,6 +51,19 @@ def test_augmented_views_map_predictions_back_to_the_input_frame():
     # the views really differ: without mapping back they disagree by tens of degrees
     raw = np.array([spot_direction(view) for view in views])
     assert np.max(rc.angular_error_deg(raw, v)) > 20
+
+
+def test_horizon_views_put_the_direction_on_the_horizon_and_map_back():
+    v = rc.as_unit_vector([0.5, 0.3, 0.81])
+    views, back = upright.horizon_views(spot_image(v), v)
+    assert views.shape == (8, 64, 128, 3) and back.shape == (8, 3, 3)
+    seen = np.array([spot_direction(view) for view in views])
+    lon, lat = rc.direction_to_lonlat(seen)
+    assert np.max(np.abs(np.degrees(lat))) < 1.5
+    azimuth_error = (np.degrees(lon) - upright.HORIZON_VIEW_AZIMUTHS_DEG + 180.0) % 360.0 - 180.0
+    assert np.max(np.abs(azimuth_error)) < 1.5
+    mapped = np.einsum("kij,kj->ki", back, seen)
+    assert np.max(rc.angular_error_deg(mapped, v)) < 1.5
 
 
 def test_combine_views_is_robust_and_flags_flips():
