@@ -4,8 +4,8 @@ Every upright image of the folder is tilted to poses of one Fibonacci lattice
 (``poses.dealt_poses``: ``--poses`` per image, all different), each model estimates the up
 vector, and the angular errors are summarised as in the paper: the share under 1, 2, 5 and 12
 degrees, mean and median, the share of inverted estimates (error > 90 degrees), and the median
-error in each pitch/roll cell (Fig. 5) with its maximum; the percentile curve (Fig. 4) and the
-per-cell maps are written as PNG.
+error in each pitch/roll cell (Fig. 5) with its maximum, and per kind (indoor/outdoor) and per
+image; the percentile curve (Fig. 4) and the per-cell maps are written as PNG.
 """
 
 from __future__ import annotations
@@ -53,30 +53,38 @@ VARIANTS = {
 }
 
 
+def by_group(errors: np.ndarray, groups: np.ndarray) -> dict[str, dict]:
+    """Per group label (one per sample): count, share under 5 degrees, median error."""
+    return {
+        group: {
+            "count": int(np.sum(groups == group)),
+            "under_5": float(np.mean(errors[groups == group] < 5)),
+            "median_deg": float(np.median(errors[groups == group])),
+        }
+        for group in sorted(set(groups.tolist()))
+    }
+
+
 def summarise(
     errors: np.ndarray,
     vectors: np.ndarray,
     kinds: np.ndarray | None = None,
     model_errors: np.ndarray | None = None,
+    images: np.ndarray | None = None,
 ) -> dict:
     """The paper's statistics of angular errors (degrees) at ground-truth up vectors.
 
-    With ``kinds`` (one per sample) also ``by_kind`` shares and medians; with
-    ``model_errors`` (the CNN's own errors, for a refined variant) the share of samples that
-    the refinement made worse by more than 2 degrees.
+    With ``kinds`` or ``images`` (one per sample) also ``by_kind`` or ``by_image`` shares and
+    medians (``by_group``); with ``model_errors`` (the CNN's own errors, for a refined
+    variant) the share of samples that the refinement made worse by more than 2 degrees.
     """
     pitch_roll = np.array([rotation.vector_to_pitch_roll(v) for v in vectors])
     grid = cell_medians(errors, pitch_roll)
     extra: dict = {}
     if kinds is not None:
-        extra["by_kind"] = {
-            kind: {
-                "count": int(np.sum(kinds == kind)),
-                "under_5": float(np.mean(errors[kinds == kind] < 5)),
-                "median_deg": float(np.median(errors[kinds == kind])),
-            }
-            for kind in sorted(set(kinds.tolist()))
-        }
+        extra["by_kind"] = by_group(errors, kinds)
+    if images is not None:
+        extra["by_image"] = by_group(errors, images)
     if model_errors is not None:
         extra["worse_by_2deg"] = float(np.mean(errors > model_errors + 2.0))
     return {
@@ -125,7 +133,7 @@ def evaluate(args: argparse.Namespace) -> dict:
         for v in variants
     }
     lattice = poses.dealt_poses(args.poses, len(paths), args.seed)
-    truth, kinds = [], []
+    truth, kinds, names = [], [], []
     errors = {v.label: [] for v in variants}
     model_errors = {v.label: [] for v in variants if v.refine}
     jobs = [(i, k) for i in range(len(paths)) for k in range(args.poses)]
@@ -137,6 +145,7 @@ def evaluate(args: argparse.Namespace) -> dict:
         tilted = poses.tilt(current[1], v)
         truth.append(v)
         kinds.append(paths[i][1])
+        names.append(paths[i][0].name)
         estimates = {}  # (model, augment, exact) -> the CNN's vector, shared by the variants
         for variant in variants:
             key = (variant.model, variant.augment, variant.exact_views)
@@ -158,6 +167,7 @@ def evaluate(args: argparse.Namespace) -> dict:
             truth_arr,
             kinds_arr,
             np.array(model_errors[label]) if label in model_errors else None,
+            np.array(names),
         )
         for label, e in errors.items()
     }
@@ -223,6 +233,13 @@ def format_table(results: dict) -> str:
         worse = r.get("worse_by_2deg")
         tail = f"; made >2 deg worse than the CNN: {100 * worse:.1f}%" if worse is not None else ""
         lines.append(f"  {label}: {kinds}{tail}")
+    images = sorted({name for r in results.values() for name in r.get("by_image", {})})
+    if images:
+        lines.append("share under 5 deg per image (columns: the variants above, in order)")
+        for name in images:
+            shares = [r.get("by_image", {}).get(name, {}).get("under_5") for r in results.values()]
+            cells = " ".join("     -" if x is None else f"{100 * x:5.1f}%" for x in shares)
+            lines.append(f"  {name[:40]:<40} {cells}")
     return "\n".join(lines)
 
 

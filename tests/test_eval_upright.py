@@ -88,7 +88,15 @@ def test_by_kind_and_made_worse_shares():
     vectors = np.tile([0.0, 0.0, 1.0], (4, 1))
     kinds = np.array(["indoor", "indoor", "outdoor", "indoor"])
     cnn = np.array([1.0, 5.0, 4.0, 0.5])  # sample 3 got 6 deg worse, sample 4 2.5 deg worse
-    s = eval_upright.summarise(errors, vectors, kinds, cnn)
+    images = np.array(["a.jpg", "b.jpg", "b.jpg", "b.jpg"])
+    s = eval_upright.summarise(errors, vectors, kinds, cnn, images)
     assert s["by_kind"]["indoor"] == {"count": 3, "under_5": 1.0, "median_deg": 2.0}
     assert s["by_kind"]["outdoor"]["under_5"] == 0.0
+    assert s["by_image"]["b.jpg"] == {
+        "count": 3,
+        "under_5": pytest.approx(2 / 3),
+        "median_deg": 3.0,
+    }
     assert s["worse_by_2deg"] == pytest.approx(0.5)
+    table = eval_upright.format_table({"X": {**s, "max_cell_median_deg": None}})
+    assert "  a.jpg" in table and "66.7%" in table.splitlines()[-1]
