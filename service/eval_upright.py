@@ -146,18 +146,21 @@ def evaluate(args: argparse.Namespace) -> dict:
         truth.append(v)
         kinds.append(paths[i][1])
         names.append(paths[i][0].name)
+        small = {}  # input size -> the tilted image resized to it, once
         estimates = {}  # (model, augment, exact) -> the CNN's vector, shared by the variants
         for variant in variants:
+            model = estimators[variant.model]
+            if model.input_hw not in small:
+                small[model.input_hw] = model.model_input(tilted)
             key = (variant.model, variant.augment, variant.exact_views)
             if key not in estimates:
-                estimator = estimators[variant.model]
-                estimates[key] = estimator.estimate(
-                    tilted, variant.augment, variant.exact_views
+                model_input = small[model.input_hw]
+                estimates[key] = model.estimate(
+                    model_input, variant.augment, variant.exact_views
                 ).vector
             vector = estimates[key]
             if variant.refine:  # as the service does; lines from the full-size tilted image
                 model_errors[variant.label].append(rotation.angular_error_deg(vector, v))
-                model = estimators[variant.model]
                 vector = estimate_upright(tilted, model, variant.augment).vector
             errors[variant.label].append(rotation.angular_error_deg(vector, v))
     truth_arr, kinds_arr = np.array(truth), np.array(kinds)

@@ -99,10 +99,11 @@ def horizon_views(image: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndar
 
     Returns (views (8, H, W, 3), back (8, 3, 3)) with ``back[k] @ v_view = v_input``.
     """
+    to_up = rotation.align_rotation(v)
     views, back = [], []
     for azimuth in HORIZON_VIEW_AZIMUTHS_DEG:
         target = rotation.lonlat_to_direction(np.radians(azimuth), 0.0)
-        forward = rotation.align_rotation(target).T @ rotation.align_rotation(v)  # v -> target
+        forward = rotation.align_rotation(target).T @ to_up  # v -> target
         views.append(rotation.rotate(image, forward))
         back.append(forward.T)
     return np.stack(views), np.stack(back)
