@@ -5,7 +5,7 @@
 For the float VectorUp (``upright``), its int8 copy (``upright-int8``, the service's default)
 and AnglesUp, each at its manifest's input size. The TTA figure is
 ``UprightEstimator.estimate`` on an image already at that size: the service's horizon views
-(a first single view, then 8 rotated views in one batch, mapped back and combined) and the
+(a first single view, then 16 rotated views in one batch, mapped back and combined) and the
 exact views (4 column shifts x 2 mirrors in one batch); the resize from a full panorama is
 excluded.
 """

@@ -235,7 +235,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         request: Request,
         image: UploadFile = File(description="equirectangular panorama, 2:1"),
         model: ModelChoice = Query("vectorup"),
-        augment: bool = Query(True, description="test-time augmentation: 8 horizon views"),
+        augment: bool = Query(True, description="test-time augmentation: 16 horizon views"),
         refine: bool = Query(True, description="sharpen with vanishing points of line segments"),
         output: str = Query(
             "json", pattern="^(json|image)$", description="json, or the aligned image itself"
@@ -331,7 +331,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         image_format: ImageFormat = Query("jpeg", description="format of the aligned image"),
         upright: str | None = Query(None, description="the caller's up vector 'x,y,z' (an IMU)"),
         model: ModelChoice = Query("vectorup"),
-        augment: bool = Query(True, description="test-time augmentation: 8 horizon views"),
+        augment: bool = Query(True, description="test-time augmentation: 16 horizon views"),
         refine: bool = Query(True, description="sharpen with vanishing points of line segments"),
         output: str = Query("json", pattern="^(json|multipart)$"),
     ) -> Response:

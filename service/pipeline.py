@@ -27,7 +27,7 @@ from service.refine import (
     refine_upright,
     room_axes,
 )
-from service.upright import UprightEstimate, UprightEstimator
+from service.upright import UprightEstimate, UprightEstimator, agreement_confidence
 
 _line_pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="upright360-lines")
 WIDE_GATE_DEG = 45.0  # the search radius of ``refine_estimate`` when the usual gate finds nothing
@@ -41,9 +41,9 @@ class UprightResult:
     """The learned estimate, its optional line-based refinement, and the vector to use.
 
     ``estimate``: the CNN's estimate behind ``vector``: the exact views' one that the lines
-    refined, or else the horizon views' one (``estimate_upright``). ``confidence`` combines
-    both sources: 1 - (1 - model)(1 - lines) when the lines refined the vector, the model's
-    alone otherwise (None without augmentation).
+    refined, or else the horizon views' one (``estimate_upright``). ``confidence``: the
+    model's alone when nothing refined the vector (None without augmentation), else both
+    sources (``combined_confidence``).
     """
 
     vector: np.ndarray
@@ -51,6 +51,14 @@ class UprightResult:
     refinement: Refinement | None
     confidence: float | None
     refine_ms: float
+
+
+def combined_confidence(model: float | None, lines: float, correction_deg: float) -> float:
+    """1 - (1 - model * a)(1 - lines): the line evidence's confidence, raised by the CNN's as
+    far as the CNN's vector agrees with the refined one, a = ``agreement_confidence`` of the
+    correction (0.5 at 5 degrees; a CNN far off backs nothing). ``model`` None counts as 0."""
+    backing = 0.0 if model is None else model * agreement_confidence(correction_deg)
+    return 1.0 - (1.0 - backing) * (1.0 - lines)
 
 
 def seen_tilt_deg(model: UprightEstimator, model_input: np.ndarray, v: np.ndarray) -> float:
@@ -197,8 +205,9 @@ def estimate_upright(
             total_ms = prior.inference_ms + horizon.inference_ms
             prior = dataclasses.replace(horizon, inference_ms=total_ms)
         return UprightResult(prior.vector, prior, refinement, prior.confidence, refine_ms)
-    model_part = 0.0 if prior.confidence is None else prior.confidence
-    confidence = 1.0 - (1.0 - model_part) * (1.0 - refinement.confidence)
+    confidence = combined_confidence(
+        prior.confidence, refinement.confidence, refinement.correction_deg
+    )
     return UprightResult(refinement.vector, prior, refinement, confidence, refine_ms)
 
 

@@ -37,8 +37,9 @@ class UprightResponse(BaseModel):
     roll_deg: float
     rotation: list[list[float]] = Field(description="Q(v), 3x3: aligned(d) = input(Q^T d)")
     confidence: float | None = Field(
-        description="0..1: the augmented views' agreement, combined with the line evidence "
-        "when refined; null when neither gives evidence or the caller gave the vector"
+        description="0..1: the augmented views' agreement; when refined, the line evidence's, "
+        "raised by the views' as far as the CNN's vector agrees with the refined one; null "
+        "when neither gives evidence or the caller gave the vector"
     )
     spread_deg: float | None = Field(description="median angle of the views to the estimate")
     flipped_suspect: bool = Field(description="some views point down instead of up")

@@ -4,8 +4,9 @@ The model sees the panorama resized to its manifest's input size. Test-time augm
 shows it several rotated copies of that input, maps each prediction back to the input's frame
 analytically, and combines them robustly. Two view sets: the *horizon views* (the default)
 rotate the input so that the model's first, single-view estimate lies on the horizon, at 8
-azimuths 45 degrees apart (the CNN is most accurate there, and each view is a genuinely
-different rotation); the *exact views* (the paper's) are 4 column shifts (exact yaw
+azimuths 45 degrees apart, each also turned by 90 degrees about that horizon direction (16
+views: the CNN is most accurate near the horizon, and each view is a genuinely different
+rotation); the *exact views* (the paper's) are 4 column shifts (exact yaw
 rotations) x 2 left-right mirrors, ``rotation.column_shift_rotation`` and ``rotation.MIRROR``.
 Vectors are unit length in the frame of CONVENTIONS.md; angles in degrees.
 """
@@ -27,6 +28,7 @@ DEFAULT_MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 DEFAULT_UPRIGHT_MODEL = "upright-int8"
 TTA_SHIFT_FRACTIONS = (0.0, 0.25, 0.5, 0.75)
 HORIZON_VIEW_AZIMUTHS_DEG = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
+HORIZON_VIEW_TURNS_DEG = (0.0, 90.0)  # turns of each horizon view about its horizon direction
 
 
 @dataclass(frozen=True)
@@ -46,6 +48,12 @@ class UprightEstimate:
     flipped_suspect: bool
     model: str
     inference_ms: float
+
+
+def agreement_confidence(angle_deg: float) -> float:
+    """Confidence in [0, 1] for an angle between estimates that should agree: 1 at 0 degrees,
+    0.5 at 5 degrees, falling as 1 / (1 + (angle / 5)^2)."""
+    return float(1.0 / (1.0 + (angle_deg / 5.0) ** 2))
 
 
 def vector_summary(v: np.ndarray) -> dict[str, float | list[float]]:
@@ -95,17 +103,21 @@ def shift_mirror_views(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def horizon_views(image: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """An (H, W, 3) model input rotated so that the direction ``v`` lies on the horizon, at
-    each azimuth of ``HORIZON_VIEW_AZIMUTHS_DEG`` (bilinear, at the input's size).
+    each azimuth of ``HORIZON_VIEW_AZIMUTHS_DEG``, and then turned about that horizon
+    direction by each angle of ``HORIZON_VIEW_TURNS_DEG`` (bilinear, at the input's size).
 
-    Returns (views (8, H, W, 3), back (8, 3, 3)) with ``back[k] @ v_view = v_input``.
+    Returns (views (n, H, W, 3), back (n, 3, 3)), azimuth-major (the turns of one azimuth
+    are neighbours), with ``back[k] @ v_view = v_input``.
     """
     to_up = rotation.align_rotation(v)
     views, back = [], []
     for azimuth in HORIZON_VIEW_AZIMUTHS_DEG:
         target = rotation.lonlat_to_direction(np.radians(azimuth), 0.0)
-        forward = rotation.align_rotation(target).T @ to_up  # v -> target
-        views.append(rotation.rotate(image, forward))
-        back.append(forward.T)
+        to_target = rotation.align_rotation(target).T @ to_up  # v -> target
+        for turn in HORIZON_VIEW_TURNS_DEG:
+            forward = rotation.axis_angle_matrix(target, np.radians(turn)) @ to_target
+            views.append(rotation.rotate(image, forward))
+            back.append(forward.T)
     return np.stack(views), np.stack(back)
 
 
@@ -172,8 +184,8 @@ class UprightEstimator:
     def estimate(
         self, image: np.ndarray, augment: bool = True, exact_views: bool = False
     ) -> UprightEstimate:
-        """The up vector of a panorama (any size, 2:1); ``augment`` = 8-view TTA, the horizon
-        views around a first single-view estimate (9 passes), or ``exact_views`` (8)."""
+        """The up vector of a panorama (any size, 2:1); ``augment`` = TTA, the 16 horizon
+        views around a first single-view estimate (17 passes), or the 8 ``exact_views``."""
         model_input = self.model_input(image)
         start = time.perf_counter()
         if augment:
@@ -192,7 +204,7 @@ class UprightEstimator:
             vector=vector,
             views=vectors,
             spread_deg=spread,
-            confidence=float(1.0 / (1.0 + (spread / 5.0) ** 2)) if augment else None,
+            confidence=agreement_confidence(spread) if augment else None,
             flipped_suspect=flipped,
             model=self.manifest.name,
             inference_ms=elapsed,

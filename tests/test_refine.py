@@ -12,7 +12,7 @@ import pytest
 
 from service import rotation as rc
 from service import synthetic
-from service.pipeline import estimate_upright, frame_search, refine_estimate
+from service.pipeline import combined_confidence, estimate_upright, frame_search, refine_estimate
 from service.refine import (
     MIN_CONVERGING_LINES,
     MIN_MANHATTAN_DEG,
@@ -484,3 +484,12 @@ def test_the_lines_refine_the_exact_views_and_line_free_scenes_get_the_horizon_v
     assert result.refinement.refined
     prior = model.estimate(model.model_input(room), exact_views=True).vector
     np.testing.assert_allclose(result.estimate.vector, prior, atol=1e-9)
+
+
+def test_combined_confidence_counts_the_cnn_only_as_far_as_it_agrees():
+    assert combined_confidence(0.8, 0.5, 0.0) == pytest.approx(1.0 - 0.2 * 0.5)
+    assert combined_confidence(0.8, 0.5, 5.0) == pytest.approx(1.0 - 0.6 * 0.5)
+    # a CNN far off (the room frame search turned it over) adds next to nothing
+    assert 0.5 <= combined_confidence(1.0, 0.5, 90.0) < 0.52
+    assert combined_confidence(None, 0.5, 0.0) == 0.5
+    assert combined_confidence(0.8, 0.0, 0.0) == pytest.approx(0.8)

@@ -56,14 +56,24 @@ def test_shift_mirror_views_map_predictions_back_to_the_input_frame():
 def test_horizon_views_put_the_direction_on_the_horizon_and_map_back():
     v = rc.as_unit_vector([0.5, 0.3, 0.81])
     views, back = upright.horizon_views(spot_image(v), v)
-    assert views.shape == (8, 64, 128, 3) and back.shape == (8, 3, 3)
+    assert views.shape == (16, 64, 128, 3) and back.shape == (16, 3, 3)
     seen = np.array([spot_direction(view) for view in views])
     lon, lat = rc.direction_to_lonlat(seen)
     assert np.max(np.abs(np.degrees(lat))) < 1.5
-    azimuth_error = (np.degrees(lon) - upright.HORIZON_VIEW_AZIMUTHS_DEG + 180.0) % 360.0 - 180.0
+    azimuths = np.repeat(upright.HORIZON_VIEW_AZIMUTHS_DEG, len(upright.HORIZON_VIEW_TURNS_DEG))
+    azimuth_error = (np.degrees(lon) - azimuths + 180.0) % 360.0 - 180.0
     assert np.max(np.abs(azimuth_error)) < 1.5
     mapped = np.einsum("kij,kj->ki", back, seen)
     assert np.max(rc.angular_error_deg(mapped, v)) < 1.5
+    # each turn is a quarter turn about the view's horizon direction: a spot at u, 40 degrees
+    # from v, stays 40 degrees from that direction, and its two views are 90 degrees apart
+    u = rc.axis_angle_matrix(np.cross(v, [0.3, -0.8, 0.2]), np.radians(40.0)) @ v
+    spots = np.array([spot_direction(view) for view in upright.horizon_views(spot_image(u), v)[0]])
+    targets = np.array([rc.lonlat_to_direction(np.radians(a), 0.0) for a in azimuths])
+    assert np.max(np.abs(rc.angular_error_deg(spots, targets) - 40.0)) < 1.5
+    for k in range(0, 16, 2):
+        a, b = (d - (d @ targets[k]) * targets[k] for d in spots[k : k + 2])
+        assert abs(np.degrees(np.arccos(a @ b / np.linalg.norm(a) / np.linalg.norm(b))) - 90) < 2
 
 
 def test_combine_views_is_robust_and_flags_flips():
