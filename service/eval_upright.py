@@ -161,7 +161,9 @@ def evaluate(args: argparse.Namespace) -> dict:
             vector = estimates[key]
             if variant.refine:  # as the service does; lines from the full-size tilted image
                 model_errors[variant.label].append(rotation.angular_error_deg(vector, v))
-                vector = estimate_upright(tilted, model, variant.augment).vector
+                vector = estimate_upright(
+                    tilted, model, variant.augment, model_input=small[model.input_hw]
+                ).vector
             errors[variant.label].append(rotation.angular_error_deg(vector, v))
     truth_arr, kinds_arr = np.array(truth), np.array(kinds)
     results = {

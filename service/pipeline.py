@@ -179,7 +179,11 @@ def refine_estimate(
 
 
 def estimate_upright(
-    image: np.ndarray, model: UprightEstimator, augment: bool = True, refine: bool = True
+    image: np.ndarray,
+    model: UprightEstimator,
+    augment: bool = True,
+    refine: bool = True,
+    model_input: np.ndarray | None = None,
 ) -> UprightResult:
     """f_u(I): the CNN's up vector (with TTA), sharpened by vanishing points when ``refine``.
 
@@ -189,22 +193,25 @@ def estimate_upright(
     the horizon views' estimate (without ``refine`` too); ``estimate.inference_ms`` then
     counts both. The line segments do not depend on the CNN's answer, so they are detected
     on another thread while the CNN runs; ``refine_ms`` is the time ``refine_estimate`` took.
+    ``model_input``: ``image`` at the model's input size, if the caller has it already.
     """
+    if model_input is None:
+        model_input = model.model_input(image)  # resized once, for the CNN's estimates and checks
     if not refine:
-        estimate = model.estimate(image, augment=augment)
+        estimate = model.estimate(model_input, augment=augment)
         return UprightResult(estimate.vector, estimate, None, estimate.confidence, 0.0)
     segments = _line_pool.submit(detect_segments, image)
-    model_input = model.model_input(image)  # resized once, for the CNN's estimates and checks
     prior = model.estimate(model_input, augment=augment, exact_views=True)
     start = time.perf_counter()
     refinement = refine_estimate(image, prior.vector, model, segments.result(), model_input)
     refine_ms = (time.perf_counter() - start) * 1000.0
     if not refinement.refined:
-        if augment:
+        answer = prior
+        if augment:  # the horizon views answer; the time counts both view sets
             horizon = model.estimate(model_input)
             total_ms = prior.inference_ms + horizon.inference_ms
-            prior = dataclasses.replace(horizon, inference_ms=total_ms)
-        return UprightResult(prior.vector, prior, refinement, prior.confidence, refine_ms)
+            answer = dataclasses.replace(horizon, inference_ms=total_ms)
+        return UprightResult(answer.vector, answer, refinement, answer.confidence, refine_ms)
     confidence = combined_confidence(
         prior.confidence, refinement.confidence, refinement.correction_deg
     )
