@@ -35,12 +35,6 @@ def add_train_upright(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--synthetic", type=int, default=800, help="synthetic scenes")
     p.add_argument("--synthetic-poses", type=int, default=4, help="poses per synthetic scene")
     p.add_argument("--synthetic-height", type=int, default=512)
-    p.add_argument(
-        "--wedge-mix-share",
-        type=float,
-        default=0.0,
-        help="share of batches that are wedge mixes of the real training panoramas",
-    )
     p.add_argument("--val-poses", type=int, default=24, help="poses per validation panorama")
     p.add_argument("--batch-size", type=int, default=16)
     p.add_argument("--epoch-samples", type=int, default=2000, help="samples between validations")

@@ -5,9 +5,6 @@ scenes) are tilted to poses of a Fibonacci lattice, so that every tilt is equall
 rotated at the source's full resolution through the rotation core, then area-downscaled to the
 model input. The result is cached once on disk as a uint8 memmap; the free exact augmentations
 (column shift, mirror) and the photometric ones are applied per batch in ``training.augment``.
-
-Wedge mixes (``wedge_mix_batches``) make new upright scenes out of the few real ones: meridian
-wedges of two or three upright panoramas side by side, tilted on the fly.
 """
 
 from __future__ import annotations
@@ -19,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from service import poses, preprocess
+from service import poses
 from service.datasets import RealPanorama
 from service.progress import progress
 from service.synthetic import generate
@@ -108,44 +105,3 @@ def batches(
         for start in range(0, len(order) - batch_size + 1, batch_size):
             index = np.sort(order[start : start + batch_size])
             yield np.asarray(cache.images[index]), cache.vectors[index]
-
-
-def load_uprights(sources: list[tuple[str, SourceLoader]], hw: tuple[int, int]) -> list[np.ndarray]:
-    """The sources as upright RGB uint8 at twice ``hw`` (the size wedge mixes rotate at)."""
-    size = (2 * hw[0], 2 * hw[1])
-    return [preprocess.resize_for_model(load(), size) for _, load in sources]
-
-
-def wedge_mix(uprights: list[np.ndarray], rng: np.random.Generator) -> np.ndarray:
-    """Meridian wedges of 2 or 3 different upright panoramas side by side (still upright).
-
-    Each source is first turned by a random yaw (whole columns), then the columns are cut at
-    random places and each wedge is taken from its own source. A wedge of an upright panorama
-    is upright, so the mix is upright too: its up vector is +z.
-    """
-    count = int(rng.integers(2, 4))
-    chosen = rng.choice(len(uprights), size=count, replace=False)
-    width = uprights[0].shape[1]
-    cuts = np.sort(rng.choice(np.arange(1, width), size=count - 1, replace=False))
-    owner = np.searchsorted(cuts, np.arange(width), side="right")  # wedge of each column
-    mix = np.empty_like(uprights[0])
-    for wedge, source in enumerate(chosen):
-        turned = np.roll(uprights[source], int(rng.integers(width)), axis=1)
-        mix[:, owner == wedge] = turned[:, owner == wedge]
-    return mix
-
-
-def wedge_mix_batches(
-    uprights: list[np.ndarray], batch_size: int, hw: tuple[int, int], rng: np.random.Generator
-) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """Endless (images, vectors) batches of ``wedge_mix`` scenes, each tilted to a new pose.
-
-    The up vectors are uniform on the sphere (every tilt equally likely, as the caches'
-    Fibonacci lattice makes them); the mix is rotated at its own size (twice ``hw``), then
-    area-downscaled to ``hw``.
-    """
-    while True:
-        vectors = rng.normal(size=(batch_size, 3))
-        vectors /= np.linalg.norm(vectors, axis=1, keepdims=True)
-        images = [poses.tilt(wedge_mix(uprights, rng), v, hw) for v in vectors]
-        yield np.stack(images), vectors

@@ -74,19 +74,18 @@ def validate(model: UprightNet, cache: upright_data.PoseCache, device: str) -> d
     }
 
 
-def build_caches(
-    args: argparse.Namespace,
-    workdir: Path,
-    train_real: list[datasets.RealPanorama],
-    val_real: list[datasets.RealPanorama],
-):
+def build_caches(args: argparse.Namespace, workdir: Path):
     """The training and validation pose caches (built once, then reused)."""
+    train_real, val_real = datasets.split_real(datasets.real_panoramas(args.data))
+    if not train_real or not val_real:
+        raise ValueError(f"{args.data}: need panoramas in both the train and validation split")
     hw = args.input_size
     tag = f"{hw[1]}x{hw[0]}"
+    train_sources = upright_data.real_sources(train_real)
     train_caches = [
         upright_data.build_pose_cache(
             workdir / f"cache-real-{tag}-{args.real_poses}",
-            upright_data.real_sources(train_real),
+            train_sources,
             args.real_poses,
             hw,
             args.seed,
@@ -118,27 +117,12 @@ def build_caches(
     return train_caches, val_cache
 
 
-def training_batches(
-    args: argparse.Namespace,
-    train_caches: list[upright_data.PoseCache],
-    train_real: list[datasets.RealPanorama],
-    rng: np.random.Generator,
-):
-    """Endless training batches: a share ``args.wedge_mix_share`` of them are wedge mixes of
-    the real training panoramas, the rest come from the caches in proportion to their sizes."""
-    sizes = np.array([len(c) for c in train_caches], dtype=float)
-    weights = list((1.0 - args.wedge_mix_share) * sizes / sizes.sum())
-    streams = [upright_data.batches(c, args.batch_size, rng) for c in train_caches]
-    if args.wedge_mix_share:
-        uprights = upright_data.load_uprights(
-            upright_data.real_sources(train_real), args.input_size
-        )
-        streams.append(
-            upright_data.wedge_mix_batches(uprights, args.batch_size, args.input_size, rng)
-        )
-        weights.append(args.wedge_mix_share)
+def mixed_batches(caches, batch_size: int, rng: np.random.Generator):
+    """Batches drawn from several caches in proportion to their sizes."""
+    sizes = np.array([len(c) for c in caches], dtype=float)
+    streams = [upright_data.batches(c, batch_size, rng) for c in caches]
     while True:
-        yield next(streams[int(rng.choice(len(streams), p=weights))])
+        yield next(streams[int(rng.choice(len(caches), p=sizes / sizes.sum()))])
 
 
 def run(args: argparse.Namespace) -> int:
@@ -148,10 +132,7 @@ def run(args: argparse.Namespace) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
-    train_real, val_real = datasets.split_real(datasets.real_panoramas(args.data))
-    if not train_real or not val_real:
-        raise ValueError(f"{args.data}: need panoramas in both the train and validation split")
-    train_caches, val_cache = build_caches(args, workdir, train_real, val_real)
+    train_caches, val_cache = build_caches(args, workdir)
 
     head = args.head if args.kind == "vector" else None
     model = UprightNet(
@@ -161,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
         model.parameter_groups(args.lr_new, args.lr_pretrained), momentum=0.9, nesterov=True
     )
     rng = np.random.default_rng(args.seed)
-    stream = training_batches(args, train_caches, train_real, rng)
+    stream = mixed_batches(train_caches, args.batch_size, rng)
 
     def step() -> tuple[torch.Tensor, int]:
         images, vectors = augment.augment_batch(*next(stream), rng)
