@@ -30,7 +30,7 @@ def main() -> None:
     rows = []
     for p in zind:
         rgb = cv2.resize(poses.load_rgb_panorama(p.path), (768, 384), interpolation=cv2.INTER_AREA)
-        rows.append(np.vstack([rgb, imageio.depth_preview(depth.predict(rgb))]))
+        rows.append(np.vstack([rgb, imageio.depth_preview(depth.predict(rgb).depth)]))
     imageio.write_image(DOCS / "real_depth.jpg", np.hstack(rows), quality=85)
     print(f"wrote {DOCS / 'real_depth.jpg'} ({len(rows)} ZInD panoramas)")
 

@@ -299,10 +299,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
         def work() -> Response:
             decoded = decode_upload(data, resources.settings)
-            depth_map = resources.depth.predict(decoded.image)
-            resources.metrics.record_inference("depth", resources.depth.last_inference_ms / 1000)
+            prediction = resources.depth.predict(decoded.image)
+            resources.metrics.record_inference("depth", prediction.inference_ms / 1000)
             body, media_type = _encode_depth(
-                depth_map, depth_format, resources.settings.exr_mantissa_bits
+                prediction.depth, depth_format, resources.settings.exr_mantissa_bits
             )
             headers = {"X-Depth-Unit": "metres along the ray; 0 = invalid"}
             if decoded.notes:

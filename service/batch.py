@@ -95,7 +95,7 @@ class LocalRunner:
             if args.aligned:
                 yield "aligned", rotation.rotate(image, rotation.align_rotation(result.vector))
         elif args.command == "depth":
-            yield "depth", self.depth.predict(image)
+            yield "depth", self.depth.predict(image).depth
         else:
             result = run_pipeline(
                 image,

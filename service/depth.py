@@ -14,6 +14,7 @@ Outputs of shape (N, 1, h, w) or (N, h, w) are accepted; h x w need not be the i
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,15 @@ from service.sessions import create_session, run_single_output
 from service.upright import DEFAULT_MODELS_DIR
 
 OUTPUT_KINDS = ("depth", "inverse_depth", "disparity")
+
+
+@dataclass(frozen=True)
+class DepthPrediction:
+    """One prediction: ``depth`` (H, W) float32 along the ray (metres when the model is
+    metric), 0 = invalid; ``inference_ms``: the model's own time for this call."""
+
+    depth: np.ndarray
+    inference_ms: float
 
 
 class DepthEstimator:
@@ -42,7 +52,6 @@ class DepthEstimator:
         self.valid_range = (float(low), float(high))
         self.metric = bool(manifest.output.get("metric", False))
         self.session = create_session(manifest, threads)
-        self.last_inference_ms = 0.0
 
     @classmethod
     def from_models_dir(
@@ -54,30 +63,31 @@ class DepthEstimator:
     def input_hw(self) -> tuple[int, int]:
         return self.manifest.input.height, self.manifest.input.width
 
-    def predict_model_size(self, image: np.ndarray) -> np.ndarray:
-        """Depth at the model's output size (float32, 0 = invalid) for one panorama."""
+    def predict_model_size(self, image: np.ndarray) -> DepthPrediction:
+        """Depth at the model's output size for one panorama."""
         spec = self.manifest.input
         x = preprocess.resize_for_model(preprocess.to_rgb8(image), self.input_hw)
         start = time.perf_counter()
         raw = run_single_output(
             self.session, self.manifest, preprocess.normalise(x, spec.mean, spec.std)
         )
-        self.last_inference_ms = (time.perf_counter() - start) * 1000.0
+        inference_ms = (time.perf_counter() - start) * 1000.0
         raw = np.asarray(raw, np.float32).reshape(raw.shape[-2:])
         with np.errstate(divide="ignore", invalid="ignore"):
             depth = raw * self.scale if self.kind == "depth" else self.scale / raw
         low, high = self.valid_range
         valid = np.isfinite(depth) & (depth >= low) & (depth <= high) & (depth > 0)
-        return np.where(valid, depth, 0.0).astype(np.float32)
+        return DepthPrediction(np.where(valid, depth, 0.0).astype(np.float32), inference_ms)
 
-    def predict(self, image: np.ndarray) -> np.ndarray:
-        """Depth (H, W) float32 of a panorama at the panorama's own size, no alignment.
+    def predict(self, image: np.ndarray) -> DepthPrediction:
+        """Depth of a panorama at the panorama's own size, no alignment.
 
         The model-size prediction is resampled with the rotation core (identity rotation,
         depth-safe), so longitude wraps at the seam.
         """
         small = self.predict_model_size(image)
-        return resample_depth(small, np.eye(3), image.shape[:2])
+        full = resample_depth(small.depth, np.eye(3), image.shape[:2])
+        return DepthPrediction(full, small.inference_ms)
 
 
 def resample_depth(

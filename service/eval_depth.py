@@ -80,7 +80,7 @@ def evaluate(args: argparse.Namespace) -> dict:
         for k, (_, orientation, model, psi) in enumerate(ROWS):
             image, truth = inputs[orientation]
             if model is None:
-                pred = depth.predict(image)
+                pred = depth.predict(image).depth
             elif model == "truth":  # what rotating and de-rotating alone cost
                 pred = run_pipeline(image, None, depth, threshold_deg=psi, upright=v).depth
             else:

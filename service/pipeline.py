@@ -276,8 +276,9 @@ def run_pipeline(
     start = time.perf_counter()
     aligned = rotation.rotate(image, q) if applied else image
     timings["align"] = (time.perf_counter() - start) * 1000.0
-    small = depth_model.predict_model_size(aligned)
-    timings["depth"] = depth_model.last_inference_ms
+    prediction = depth_model.predict_model_size(aligned)
+    small = prediction.depth
+    timings["depth"] = prediction.inference_ms
 
     start = time.perf_counter()
     # D(d) = D_aligned(Q d) = rotate(D_aligned, Q^T): one depth-safe resampling from model size

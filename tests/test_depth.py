@@ -12,7 +12,7 @@ import pytest
 from onnx import TensorProto, helper
 
 from service import rotation as rc
-from service.depth import DepthEstimator
+from service.depth import DepthEstimator, DepthPrediction
 from service.depth_metrics import image_metrics
 from service.manifest import load_manifest
 from service.pipeline import run_pipeline
@@ -66,11 +66,11 @@ def tiny_inverse_depth_model(folder: Path, kind: str, scale: float, hw=(32, 64))
 def test_dropped_in_model_is_read_through_its_manifest(tmp_path, kind, scale):
     estimator = DepthEstimator(load_manifest(tiny_inverse_depth_model(tmp_path, kind, scale)))
     black = np.zeros((128, 256, 3), np.uint8)  # normalised to -1: inv = 0.15
-    depth = estimator.predict(black)
+    depth = estimator.predict(black).depth
     assert depth.shape == (128, 256) and depth.dtype == np.float32
     np.testing.assert_allclose(depth, scale / 0.15, rtol=1e-5)
     white = np.full((128, 256), 65535, np.uint16)  # grey 16-bit, normalised to 1: inv = 0.35
-    np.testing.assert_allclose(estimator.predict(white), scale / 0.35, rtol=1e-5)
+    np.testing.assert_allclose(estimator.predict(white).depth, scale / 0.35, rtol=1e-5)
 
 
 def test_wrong_manifests_are_refused(tmp_path):
@@ -98,10 +98,11 @@ class OracleDepth:
     def __init__(self, depth_upright: np.ndarray) -> None:
         self.depth_upright = depth_upright
         self.view_rotation = np.eye(3)
-        self.last_inference_ms = 0.0
 
-    def predict_model_size(self, image: np.ndarray) -> np.ndarray:
-        return rc.rotate_depth(self.depth_upright, self.view_rotation, (128, 256))
+    def predict_model_size(self, image: np.ndarray) -> DepthPrediction:
+        return DepthPrediction(
+            rc.rotate_depth(self.depth_upright, self.view_rotation, (128, 256)), 0.0
+        )
 
 
 def step_scene(height: int = 256) -> np.ndarray:
@@ -138,7 +139,14 @@ def test_pipeline_threshold_and_keep_aligned_options():
     big = rc.pitch_roll_to_vector(40.0, 0.0)
     kept = run_pipeline(image, None, oracle, threshold_deg=14, upright=big, derotate=False)
     assert kept.applied and not kept.derotated
-    np.testing.assert_array_equal(kept.depth, kept.aligned_depth)
+    # kept in the aligned frame: the aligned view of this tilted scene is the upright scene
+    assert np.mean(np.isclose(kept.depth, depth_up)) > 0.99
+    derotated = run_pipeline(image, None, oracle, threshold_deg=14, upright=big)
+    tilted = rc.rotate_depth(depth_up, rc.align_rotation(big).T)  # the input's own frame
+    assert np.mean(np.isclose(derotated.depth, tilted)) > 0.97
+    near_kept, near_derotated = kept.depth == 2.0, derotated.depth == 2.0
+    assert np.sum(near_kept & near_derotated) < 0.5 * np.sum(near_kept)  # the step moved
+    np.testing.assert_array_equal(derotated.aligned_depth, kept.depth)
     with pytest.raises(ValueError, match="upright"):
         run_pipeline(image, None, oracle)
 

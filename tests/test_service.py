@@ -154,7 +154,18 @@ def test_invalid_options_and_missing_field(client, server_url, room):
 
 
 def test_server_survives_and_reports(client, room):
-    """After every bad input above the same server still answers, and counts what it did."""
+    """After bad inputs the same server still answers, and counts what it did."""
+    bad = {
+        413: imageio.encode_image(
+            np.random.default_rng(1).integers(0, 256, (1500, 3000, 3), dtype=np.uint8), ".png"
+        ),
+        415: b"definitely not an image",
+        422: b"",
+    }
+    for status, payload in bad.items():
+        with pytest.raises(ApiClientError) as info:
+            client.upright(payload)
+        assert info.value.status == status
     assert client.get("/healthz").json() == {"status": "ok"}
     assert client.get("/readyz").json() == {"status": "ready"}
     assert client.upright(tilted_jpeg(room, rc.UP)).tilt_deg < 10

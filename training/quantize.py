@@ -1,14 +1,17 @@
 """``upright360 quantize-upright``: an int8 copy of the upright model for fast CPU inference.
 
-Static quantisation with ONNX Runtime (QDQ format): weights int8 per output channel,
-activations uint8 with ranges calibrated on tilted panoramas exactly like the training samples
-(``training.upright_data``: real panoramas of the *training* split, never the validation split,
-and synthetic scenes, tilted to a Fibonacci lattice of poses at full resolution, then
-area-downscaled) and normalised by the service's own preprocessing. The manifest is the source
-model's with a new name, file and a ``quantization`` block; the input and output are unchanged.
-The first convolution (it sees the normalised pixels) and the regression layer stay float32,
-which keeps the int8 answers closer to the float model's at no cost in speed. CPUs with int8
-dot-product instructions (AVX-512 VNNI, AMX) run it much faster (``bench/bench_upright.py``).
+Static quantisation with ONNX Runtime (QDQ format): weights int8 per output channel in 7 bits
+(``reduce_range``: a pair of uint8 x int8 products sums to at most 2 * 255 * 64, so the int16
+sums of AVX2 and AVX-512 without VNNI cannot saturate, and every x86 CPU computes the same
+integers), activations uint8 with ranges calibrated on tilted panoramas exactly like the
+training samples (``training.upright_data``: real panoramas of the *training* split, never the
+validation split, and synthetic scenes, tilted to a Fibonacci lattice of poses at full
+resolution, then area-downscaled) and normalised by the service's own preprocessing. The
+manifest is the source model's with a new name, file and a ``quantization`` block; the input
+and output are unchanged. The first convolution (it sees the normalised pixels) and the
+regression layer stay float32, which keeps the int8 answers closer to the float model's at no
+cost in speed. CPUs with int8 dot-product instructions (AVX-512 VNNI, AMX) run it much faster
+(``bench/bench_upright.py``).
 """
 
 from __future__ import annotations
@@ -96,6 +99,7 @@ def quantize_upright(
             per_channel=True,
             activation_type=QuantType.QUInt8,
             weight_type=QuantType.QInt8,
+            reduce_range=True,
             calibrate_method=methods[method],
             nodes_to_exclude=[convolutions[0], convolutions[-1]],
         )
@@ -108,7 +112,8 @@ def quantize_upright(
             "file": out.name,
             "quantization": {
                 "from": manifest.path.name,
-                "format": "QDQ, int8 weights per channel, uint8 activations; the first "
+                "format": "QDQ, int8 weights per channel in 7 bits (reduce_range), uint8 "
+                "activations; the first "
                 "convolution and the regression layer stay float32",
                 "calibration": f"{method}, {len(images)} tilted samples",
             },
