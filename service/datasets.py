@@ -1,12 +1,30 @@
-"""The real panoramas data set (``SOURCES.tsv``) and its train/validation split."""
+"""The real upright panoramas (folders with a ``SOURCES.tsv``) and their fixed splits.
+
+Two collections are read: ``panoramas/`` (a ``repo`` column: the source repository) and
+``hdri/`` (a ``source`` column: HDRI environment maps, one place each). The split unit is the
+*group*, so that near-duplicates of one house or one place never land on both sides:
+
+- ``panoramas/``: the source repository; validation = ``VALIDATION_REPOS`` (9 images, the
+  split of earlier releases, kept so that its figures stay comparable);
+- ``hdri/``: the place, the first word of the asset name (``GoldenGateBridge3`` and
+  ``golden_gate_hills`` are both ``golden``); validation = the places whose SHA-256 (first 8
+  hex digits as an integer) is divisible by 3.
+
+The rule was written down before any result on these images was seen (42 HDRI images: 28
+outdoor, 14 indoor; with ``panoramas/``, 51 validation images, 30 outdoor and 21 indoor).
+Inside the training split, ``selection_fold`` holds out the groups whose hash is 1 modulo 7,
+for choosing checkpoints and parameters without the validation split.
+"""
 
 from __future__ import annotations
 
 import csv
+import hashlib
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
-# Validation repositories: 7 indoor and 2 outdoor panoramas, none shared with training.
+# Validation repositories of ``panoramas/``: 7 indoor and 2 outdoor panoramas.
 VALIDATION_REPOS = frozenset(
     {
         "SunDaDenny/DuLa-Net",
@@ -16,32 +34,70 @@ VALIDATION_REPOS = frozenset(
         "kaustubh-sadekar/OmniCV-Lib",
     }
 )
+HDRI_VALIDATION_MODULUS = 3  # an HDRI place is validation when its hash is 0 modulo this
+SELECTION_MODULUS = 7  # a training group is in the selection fold when its hash is 1 modulo this
 
 
 @dataclass(frozen=True)
 class RealPanorama:
-    """One row of the data set's SOURCES.tsv."""
+    """One row of a collection's SOURCES.tsv: the file, where it came from, indoor/outdoor,
+    its licence, and its split ``group``."""
 
     path: Path
     repo: str
     kind: str
     licence: str
+    group: str
 
 
-def real_panoramas(data_dir: str | Path) -> list[RealPanorama]:
-    """Every panorama listed in ``<data_dir>/SOURCES.tsv`` that exists on disk."""
-    data_dir = Path(data_dir)
-    with (data_dir / "SOURCES.tsv").open(newline="") as handle:
-        rows = list(csv.DictReader(handle, delimiter="\t"))
-    found = [
-        RealPanorama(data_dir / row["file"], row["repo"], row["kind"], row["repo_license"])
-        for row in rows
-    ]
+def place_of(file_name: str) -> str:
+    """The place of an HDRI file ``<owner>__<repo>__<asset>.jpg``: the asset name's first word,
+    lower case (CamelCase and snake_case split, digits and a ``_1k`` suffix dropped)."""
+    asset = file_name.rsplit("__", 1)[-1].rsplit(".", 1)[0]
+    asset = re.sub(r"_1k1?$", "", asset)
+    asset = re.sub(r"(?<=[a-z])(?=[A-Z])", "_", asset).lower()
+    return re.split(r"[_\d]+", asset)[0] or asset
+
+
+def group_hash(group: str) -> int:
+    """The first 8 hex digits of the group name's SHA-256, as an integer."""
+    return int(hashlib.sha256(group.encode()).hexdigest()[:8], 16)
+
+
+def real_panoramas(*data_dirs: str | Path) -> list[RealPanorama]:
+    """Every panorama listed in ``<data_dir>/SOURCES.tsv`` that exists on disk, for each folder."""
+    found = []
+    for data_dir in map(Path, data_dirs):
+        with (data_dir / "SOURCES.tsv").open(newline="") as handle:
+            rows = list(csv.DictReader(handle, delimiter="\t"))
+        for row in rows:
+            if "repo" in row:  # panoramas/: split by repository
+                repo, licence, group = row["repo"], row["repo_license"], row["repo"]
+            else:  # hdri/: split by place
+                repo, licence = row["source"], row["licence"]
+                group = "hdri:" + place_of(row["file"])
+            found.append(RealPanorama(data_dir / row["file"], repo, row["kind"], licence, group))
     return [p for p in found if p.path.is_file()]
 
 
+def is_validation(panorama: RealPanorama) -> bool:
+    """The fixed split rule of this module's docstring."""
+    if panorama.group.startswith("hdri:"):
+        return group_hash(panorama.group) % HDRI_VALIDATION_MODULUS == 0
+    return panorama.group in VALIDATION_REPOS
+
+
 def split_real(panoramas: list[RealPanorama]) -> tuple[list[RealPanorama], list[RealPanorama]]:
-    """(train, validation), split by source repository (``VALIDATION_REPOS``)."""
-    train = [p for p in panoramas if p.repo not in VALIDATION_REPOS]
-    val = [p for p in panoramas if p.repo in VALIDATION_REPOS]
+    """(train, validation) by ``is_validation``."""
+    train = [p for p in panoramas if not is_validation(p)]
+    val = [p for p in panoramas if is_validation(p)]
     return train, val
+
+
+def selection_fold(
+    train: list[RealPanorama],
+) -> tuple[list[RealPanorama], list[RealPanorama]]:
+    """(fit, select): training panoramas split by group, for model selection without the
+    validation split (``SELECTION_MODULUS``)."""
+    select = [p for p in train if group_hash(p.group) % SELECTION_MODULUS == 1]
+    return [p for p in train if p not in select], select

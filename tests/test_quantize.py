@@ -93,7 +93,7 @@ def test_quantize_command_writes_a_working_int8_model(tmp_path):
     for name in ("upright.json", "upright.onnx"):
         shutil.copy(DEFAULT_MODELS_DIR / name, tmp_path / name)
     args = SimpleNamespace(
-        data=None,
+        data=[],
         models=str(tmp_path),
         source="upright",
         target="small-int8",

@@ -15,11 +15,13 @@ from service import rotation
 
 
 def shift_and_mirror(
-    image: np.ndarray, v: np.ndarray, rng: np.random.Generator
+    image: np.ndarray, v: np.ndarray, rng: np.random.Generator, steps: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Random yaw by whole columns and a mirror with p = 0.5; the up vector follows."""
+    """Random yaw by whole columns (by a multiple of W / ``steps`` when ``steps`` > 0, e.g. 4:
+    quarter turns, which keep an axis an axis) and a mirror with p = 0.5; the up vector
+    follows."""
     width = image.shape[1]
-    shift = int(rng.integers(width))
+    shift = int(rng.integers(width)) if steps <= 0 else int(rng.integers(steps)) * width // steps
     image = np.roll(image, shift, axis=1)
     v = rotation.column_shift_rotation(shift, width) @ v
     if rng.random() < 0.5:
@@ -49,12 +51,12 @@ def photometric(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 
 def augment_batch(
-    images: np.ndarray, vectors: np.ndarray, rng: np.random.Generator
+    images: np.ndarray, vectors: np.ndarray, rng: np.random.Generator, steps: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Apply ``shift_and_mirror`` and ``photometric`` to every sample of a batch."""
+    """Apply ``shift_and_mirror`` (``steps`` as there) and ``photometric`` to every sample."""
     out_images, out_vectors = [], []
     for image, v in zip(images, vectors, strict=True):
-        image, v = shift_and_mirror(image, v, rng)
+        image, v = shift_and_mirror(image, v, rng, steps)
         out_images.append(photometric(image, rng))
         out_vectors.append(v)
     return np.stack(out_images), np.stack(out_vectors)

@@ -15,8 +15,15 @@ def _size(text: str) -> tuple[int, int]:
 def add_train_upright(sub: argparse._SubParsersAction) -> None:
     """Register ``train-upright`` on the CLI."""
     p = sub.add_parser("train-upright", help="train the upright model (needs the train extra)")
-    p.add_argument("--data", required=True, help="real panoramas folder with SOURCES.tsv")
-    p.add_argument("--kind", choices=["vector", "angles"], default="vector")
+    p.add_argument(
+        "--data", nargs="+", required=True, help="real panorama folders, each with SOURCES.tsv"
+    )
+    p.add_argument(
+        "--kind",
+        choices=["vector", "angles", "axes"],
+        default="vector",
+        help="VectorUp, AnglesUp, or AxisUp (which signed axis of an aligned panorama is up)",
+    )
     p.add_argument(
         "--head",
         choices=["sphere", "gap"],
@@ -31,11 +38,18 @@ def add_train_upright(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--workdir", default=None, help="default ~/.cache/upright360/upright-KIND")
     p.add_argument("--input-size", type=_size, default=(160, 320), help="WxH, default 320x160")
-    p.add_argument("--real-poses", type=int, default=240, help="poses per real train panorama")
-    p.add_argument("--synthetic", type=int, default=800, help="synthetic scenes")
-    p.add_argument("--synthetic-poses", type=int, default=4, help="poses per synthetic scene")
-    p.add_argument("--synthetic-height", type=int, default=512)
-    p.add_argument("--val-poses", type=int, default=24, help="poses per validation panorama")
+    p.add_argument("--synthetic", type=int, default=1500, help="synthetic scenes in the bank")
+    p.add_argument(
+        "--synthetic-share", type=float, default=0.25, help="share of samples from synthetic scenes"
+    )
+    p.add_argument("--synthetic-height", type=int, default=512, help="height they are made at")
+    p.add_argument(
+        "--condition-share",
+        type=float,
+        default=0.5,
+        help="share of samples under a capture condition (service.conditions)",
+    )
+    p.add_argument("--select-poses", type=int, default=32, help="poses per selection-fold panorama")
     p.add_argument("--batch-size", type=int, default=16)
     p.add_argument("--epoch-samples", type=int, default=2000, help="samples between validations")
     p.add_argument("--max-samples", type=int, default=60000)
@@ -92,7 +106,9 @@ def add_quantize_upright(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "quantize-upright", help="write an int8 copy of the upright model (needs the train extra)"
     )
-    p.add_argument("--data", default=None, help="real panoramas (SOURCES.tsv); train split used")
+    p.add_argument(
+        "--data", nargs="*", default=[], help="panorama folders (SOURCES.tsv); train split used"
+    )
     p.add_argument("--models", default=None, help="models folder (default: the shipped one)")
     p.add_argument("--source", default="upright", help="manifest name of the float model")
     p.add_argument(

@@ -40,28 +40,35 @@ def input_spec(hw: tuple[int, int]) -> dict[str, Any]:
     }
 
 
+UPRIGHT_OUTPUTS = {  # kind -> (manifest name, task, output name, output kind)
+    "vector": ("vectorup", "upright", "upright", "unit_vector"),
+    "angles": ("anglesup", "upright", "angles", "polar_azimuth_deg"),
+    "axes": ("axisup", "upright_axis", "axes", "axis_probabilities"),
+}
+AXIS_NAMES = ["+x", "-x", "+y", "-y", "+z", "-z"]
+
+
 def export_upright(model: torch.nn.Module, path: Path, hw: tuple[int, int], state: dict) -> None:
     """Export an ``UprightNet`` and write ``<path stem>.json`` beside it."""
-    vector = model.kind == "vector"
-    output = "upright" if vector else "angles"
+    name, task, output, kind = UPRIGHT_OUTPUTS[model.kind]
     export_onnx(model, path, hw, output)
+    output_spec = {
+        "name": output,
+        "kind": kind,
+        "frame": "docs/conventions.md: x image centre, y left, z up",
+    }
+    if model.kind == "axes":
+        output_spec["axes"] = AXIS_NAMES
     write_manifest(
         path.with_suffix(".json"),
         {
-            "name": "vectorup" if vector else "anglesup",
-            "task": "upright",
+            "name": name,
+            "task": task,
             "file": path.name,
             "input": input_spec(hw),
-            "output": {
-                "name": output,
-                "kind": "unit_vector" if vector else "polar_azimuth_deg",
-                "frame": "CONVENTIONS.md: x image centre, y left, z up",
-            },
+            "output": output_spec,
             "model_card": "UPRIGHT_MODEL_CARD.md",
-            "training": {
-                "samples": state["samples"],
-                "best_val_mean_deg": state["best"],
-            },
+            "training": {"samples": state["samples"], "best_selection_metric": state["best"]},
         },
     )
 

@@ -31,7 +31,7 @@ from onnxruntime.quantization import (
     quantize_static,
 )
 
-from service import preprocess
+from service import poses, preprocess
 from service.datasets import real_panoramas, split_real
 from service.manifest import load_manifest, write_manifest
 from service.upright import DEFAULT_MODELS_DIR
@@ -55,16 +55,23 @@ class _Batches(CalibrationDataReader):
 
 
 def calibration_images(
-    data: str | None, real_poses: int, synthetic: int, hw: tuple[int, int], workdir: Path
+    data: list[str], real_poses: int, synthetic: int, hw: tuple[int, int], workdir: Path
 ) -> np.ndarray:
-    """(N, H, W, 3) uint8 tilted samples: ``real_poses`` per training-split panorama of
-    ``data`` (if given) and one per synthetic scene."""
+    """(N, H, W, 3) uint8 tilted samples: ``real_poses`` per training-split panorama of the
+    ``data`` folders (if any) and one per synthetic scene."""
     sets = [("synthetic", synthetic_sources(synthetic, CALIBRATION_SCENES, 512), 1)]
     if data:
-        train, _ = split_real(real_panoramas(data))
+        train, _ = split_real(real_panoramas(*data))
         sets.insert(0, ("real", real_sources(train), real_poses))
     caches = [
-        build_pose_cache(workdir / name, sources, count, hw, CALIBRATION_SEED, name)
+        build_pose_cache(
+            workdir / name,
+            sources,
+            poses.dealt_poses(count, len(sources), CALIBRATION_SEED),
+            hw,
+            CALIBRATION_SEED,
+            name,
+        )
         for name, sources, count in sets
         if sources and count
     ]

@@ -1,10 +1,21 @@
-"""Training and validation samples for the upright models.
+"""Training and selection samples for the upright models.
 
-Upright sources (real panoramas from ``SOURCES.tsv``, split by source repository, and synthetic
-scenes) are tilted to poses of a Fibonacci lattice, so that every tilt is equally represented:
-rotated at the source's full resolution through the rotation core, then area-downscaled to the
-model input. The result is cached once on disk as a uint8 memmap; the free exact augmentations
-(column shift, mirror) and the photometric ones are applied per batch in ``training.augment``.
+Upright sources (real panoramas of the training split, ``service.datasets``, and synthetic
+scenes) are kept in a *bank*: every source once at a working size of twice the model input,
+RGB uint8, as a memmap in the run's folder. Training samples are drawn on the fly: a source,
+a pose, and with probability ``condition_share`` a capture condition (``service.conditions``,
+uniform over the conditions other than ``none``); the source is tilted at the working size
+through the rotation core and area-downscaled to the model input. So every sample is a new
+pose. Two pose laws:
+
+- ``uniform_pose``: up vectors uniform on the sphere (VectorUp, AnglesUp);
+- ``axis_pose``: one of the six signed axes, jittered (the axis classifier): its label is the
+  index of the nearest axis in ``AXES``.
+
+The fixed samples of a *pose cache* (``build_pose_cache``: one Fibonacci lattice over the
+sources, ``poses.dealt_poses``) serve for checkpoint selection and for calibrating the int8
+copy. The free exact augmentations (column shift, mirror) and the photometric ones are applied
+per batch in ``training.augment``.
 """
 
 from __future__ import annotations
@@ -16,12 +27,17 @@ from pathlib import Path
 
 import numpy as np
 
-from service import poses
+from service import conditions, poses, preprocess
 from service.datasets import RealPanorama
 from service.progress import progress
 from service.synthetic import generate
 
 SourceLoader = Callable[[], np.ndarray]
+PoseLaw = Callable[[np.random.Generator], np.ndarray]
+AXES = np.array(
+    [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.float64
+)
+"""The six signed axes, in the order of the axis classifier's outputs: +x, -x, +y, -y, +z, -z."""
 
 
 @dataclass(frozen=True)
@@ -39,30 +55,35 @@ class PoseCache:
 def build_pose_cache(
     directory: Path,
     sources: list[tuple[str, SourceLoader]],
-    poses_per_source: int,
+    vectors: np.ndarray,
     hw: tuple[int, int],
     seed: int,
     label: str,
+    condition_share: float = 0.0,
 ) -> PoseCache:
-    """Tilt every source to ``poses_per_source`` poses and cache them under ``directory``.
-
-    The poses are ``poses.dealt_poses``: one Fibonacci lattice over all sources together, so
-    that every tilt is equally represented. An existing complete cache is reused as it is.
+    """Tilt every source i to the poses ``vectors[i]`` ((sources, poses, 3), e.g.
+    ``poses.dealt_poses``) and cache them under ``directory``; a share ``condition_share`` of
+    them is captured under a random condition (seeded by ``seed``). An existing complete cache
+    is reused as it is.
     """
     meta_path = directory / "meta.json"
     if meta_path.is_file():
         return open_pose_cache(directory)
     directory.mkdir(parents=True, exist_ok=True)
+    poses_per_source = vectors.shape[1]
     count = len(sources) * poses_per_source
-    vectors = poses.dealt_poses(poses_per_source, len(sources), seed)
     images = np.lib.format.open_memmap(
         directory / "images.npy", mode="w+", dtype=np.uint8, shape=(count, *hw, 3)
     )
+    rng = np.random.default_rng(seed)
     names = []
     for index, (name, load) in enumerate(progress(sources, label=label)):
         upright = load()
         for k in range(poses_per_source):
-            images[index * poses_per_source + k] = poses.tilt(upright, vectors[index, k], hw)
+            condition = random_condition(rng, condition_share)
+            images[index * poses_per_source + k] = conditions.captured(
+                upright, vectors[index, k], condition, rng, hw
+            )
         names.extend([name] * poses_per_source)
     images.flush()
     np.save(directory / "vectors.npy", vectors.reshape(count, 3))
@@ -96,12 +117,79 @@ def synthetic_sources(
     return [(f"synthetic-{seed + i}", lambda s=seed + i: load(s)) for i in range(count)]
 
 
-def batches(
-    cache: PoseCache, batch_size: int, rng: np.random.Generator
+def build_bank(
+    path: Path, sources: list[tuple[str, SourceLoader]], height: int, label: str
+) -> np.ndarray:
+    """Every source once, upright, area-resized to (height, 2 * height): (N, H, 2H, 3) uint8,
+    cached as ``path`` (reused when complete)."""
+    done = path.with_suffix(".done")
+    if done.is_file():
+        return np.load(path, mmap_mode="r")
+    bank = np.lib.format.open_memmap(
+        path, mode="w+", dtype=np.uint8, shape=(len(sources), height, 2 * height, 3)
+    )
+    for index, (_, load) in enumerate(progress(sources, label=label)):
+        bank[index] = preprocess.resize_for_model(load(), (height, 2 * height))
+    bank.flush()
+    done.write_text(json.dumps([name for name, _ in sources]))
+    return np.load(path, mmap_mode="r")
+
+
+def uniform_pose(rng: np.random.Generator) -> np.ndarray:
+    """An up vector uniform on the sphere."""
+    v = rng.normal(size=3)
+    return v / np.linalg.norm(v)
+
+
+def axis_pose(
+    rng: np.random.Generator, jitter_deg: tuple[float, float] = (3.0, 12.0)
+) -> np.ndarray:
+    """One of the six signed axes, turned by a random angle in a random direction: up to
+    ``jitter_deg[0]`` degrees in 70% of the samples (a frame from lines), else up to
+    ``jitter_deg[1]`` (a CNN's estimate)."""
+    axis = AXES[int(rng.integers(len(AXES)))]
+    limit = jitter_deg[0] if rng.random() < 0.7 else jitter_deg[1]
+    angle = np.radians(rng.uniform(0.0, limit))
+    other = uniform_pose(rng)
+    side = np.cross(axis, other)
+    side /= np.linalg.norm(side)
+    return np.cos(angle) * axis + np.sin(angle) * side
+
+
+def nearest_axis(vectors: np.ndarray) -> np.ndarray:
+    """Index in ``AXES`` of the axis nearest to each of (N, 3) vectors."""
+    return np.argmax(vectors @ AXES.T, axis=1)
+
+
+def random_condition(rng: np.random.Generator, share: float) -> str:
+    """``none``, or with probability ``share`` a condition drawn uniformly from the others."""
+    if rng.random() >= share:
+        return "none"
+    return str(rng.choice(conditions.CONDITIONS[1:]))
+
+
+def tilted_batches(
+    banks: list[tuple[np.ndarray, float]],
+    batch_size: int,
+    hw: tuple[int, int],
+    pose: PoseLaw,
+    condition_share: float,
+    rng: np.random.Generator,
 ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """Endless shuffled (images, vectors) batches from a cache."""
+    """Endless (images (B, H, W, 3) uint8, vectors (B, 3)) batches drawn on the fly.
+
+    ``banks``: (bank, share of the samples); each sample picks a bank by share, a source at
+    random, a pose from ``pose`` and a condition (``random_condition``).
+    """
+    shares = np.array([share for _, share in banks], dtype=float)
+    shares /= shares.sum()
     while True:
-        order = rng.permutation(len(cache))
-        for start in range(0, len(order) - batch_size + 1, batch_size):
-            index = np.sort(order[start : start + batch_size])
-            yield np.asarray(cache.images[index]), cache.vectors[index]
+        images, vectors = [], []
+        for _ in range(batch_size):
+            bank = banks[int(rng.choice(len(banks), p=shares))][0]
+            source = np.asarray(bank[int(rng.integers(len(bank)))])
+            v = pose(rng)
+            condition = random_condition(rng, condition_share)
+            images.append(conditions.captured(source, v, condition, rng, hw))
+            vectors.append(v)
+        yield np.stack(images), np.stack(vectors)

@@ -1,8 +1,12 @@
-"""VectorUp and AnglesUp: one backbone, two output parametrisations (paper, section III-A).
+"""VectorUp, AnglesUp and AxisUp: one backbone, three output parametrisations.
 
-VectorUp regresses three numbers normalised to a unit vector, loss ||v/|v| - v_gt||^2 =
-2(1 - cos). AnglesUp (Deep360Up style) regresses the polar angle in [0, 180) and the azimuth in
-[0, 360), both scaled to [0, 1), with a mean squared error: the circularity problem is real.
+VectorUp (paper, section III-A) regresses three numbers normalised to a unit vector, loss
+||v/|v| - v_gt||^2 = 2(1 - cos). AnglesUp (Deep360Up style) regresses the polar angle in
+[0, 180) and the azimuth in [0, 360), both scaled to [0, 1), with a mean squared error: the
+circularity problem is real. AxisUp decides which of the six signed axes of a panorama aligned
+with a room frame points up (like telling a photo's 0/90/180/270 degree turn): its logits are
+the spherical head's vector V projected on the axes, V . a for a in ``AXES`` order (+x, -x, +y,
+-y, +z, -z), trained with cross-entropy; the exported graph gives their softmax.
 
 VectorUp's regression layer can read the feature map in two ways:
 - ``gap``: global average pooling + a linear layer with three outputs (the paper's head);
@@ -60,6 +64,7 @@ class UprightNet(nn.Module):
 
     ``kind`` "vector": output (N, 3) unit vectors. ``kind`` "angles": output (N, 2) degrees
     (polar, azimuth) in the exported graph; ``raw`` gives the [0, 1)-scaled training output.
+    ``kind`` "axes": output (N, 6) probabilities of the six signed axes; ``raw`` gives V.
     """
 
     def __init__(
@@ -71,9 +76,9 @@ class UprightNet(nn.Module):
         input_hw: tuple[int, int] = (160, 320),
     ) -> None:
         super().__init__()
-        if kind not in ("vector", "angles"):
-            raise ValueError(f"kind must be 'vector' or 'angles'. Got {kind!r}.")
-        head = head or ("sphere" if kind == "vector" else "gap")
+        if kind not in ("vector", "angles", "axes"):
+            raise ValueError(f"kind must be 'vector', 'angles' or 'axes'. Got {kind!r}.")
+        head = head or ("gap" if kind == "angles" else "sphere")
         if head not in ("gap", "sphere") or (kind == "angles" and head != "gap"):
             raise ValueError(f"head must be 'gap' or 'sphere' ('gap' for angles). Got {head!r}.")
         self.kind, self.head = kind, head
@@ -103,6 +108,8 @@ class UprightNet(nn.Module):
         out = self.raw(x)
         if self.kind == "vector":
             return unit(out)
+        if self.kind == "axes":
+            return torch.softmax(axis_logits(out), dim=1)
         return out * self.angle_scale
 
     def parameter_groups(self, lr_new: float, lr_pretrained: float) -> list[dict]:
@@ -117,6 +124,11 @@ class UprightNet(nn.Module):
 def unit(v: torch.Tensor, dim: int = 1) -> torch.Tensor:
     """``v`` normalised to unit length along ``dim``."""
     return v / v.norm(dim=dim, keepdim=True).clamp_min(1e-8)
+
+
+def axis_logits(v: torch.Tensor) -> torch.Tensor:
+    """(N, 3) -> (N, 6): v projected on +x, -x, +y, -y, +z, -z."""
+    return torch.stack([v[:, 0], -v[:, 0], v[:, 1], -v[:, 1], v[:, 2], -v[:, 2]], dim=1)
 
 
 def vector_loss(predicted_unit: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

@@ -1,20 +1,24 @@
-"""``upright360 train-upright``: train VectorUp or AnglesUp, with checkpoints and resume.
+"""``upright360 train-upright``: train VectorUp, AnglesUp or AxisUp, with checkpoints and resume.
 
-One command line reproduces a shipped model. Everything the run needs (the pose caches, the
-checkpoints, the log) lives in ``--workdir``; running the same command again resumes from the
-last checkpoint. The same command with a larger ``--max-samples``, ``--real-poses`` and
-``--device cuda`` is the full-size run.
+One command line reproduces a shipped model. Everything the run needs (the source banks, the
+selection cache, the checkpoints, the log) lives in ``--workdir``; running the same command
+again resumes from the last checkpoint. Training samples are drawn on the fly from the training
+split (``training.upright_data``); checkpoints and the learning-rate schedule follow the
+*selection fold* of the training split (``datasets.selection_fold``), never the validation
+split. The same command with a larger ``--max-samples`` and ``--device cuda`` is the full-size
+run.
 """
 
 from __future__ import annotations
 
 import argparse
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from service import datasets, preprocess, rotation
+from service import datasets, poses, preprocess, rotation
 from service.upright import polar_azimuth_to_vector, vector_to_polar_azimuth
 from training import augment, upright_data
 from training.export import export_upright
@@ -22,10 +26,13 @@ from training.loop import run_epochs
 from training.upright_model import (
     UprightNet,
     angles_loss,
+    axis_logits,
     cell_vector_loss,
     unit,
     vector_loss,
 )
+
+SYNTHETIC_SEED = 1_000_000  # first synthetic scene of the bank (quantize's start at 6e6)
 
 
 def _tensor(images: np.ndarray, device: str) -> torch.Tensor:
@@ -37,6 +44,9 @@ def _loss(
 ) -> torch.Tensor:
     """The paper's loss on the model's output, plus ``cell_weight`` times the per-cell loss
     (spherical head only)."""
+    if model.kind == "axes":
+        target = torch.as_tensor(upright_data.nearest_axis(vectors), device=x.device)
+        return torch.nn.functional.cross_entropy(axis_logits(model.raw(x)), target)
     if model.kind == "vector":
         target = torch.as_tensor(vectors, dtype=torch.float32, device=x.device)
         if model.head != "sphere":
@@ -49,23 +59,33 @@ def _loss(
     return angles_loss(model.raw(x), target)
 
 
-def predict_vectors(model: UprightNet, images: np.ndarray, device: str) -> np.ndarray:
-    """Unit vectors (N, 3) from the torch model, in batches of 32, no augmentation."""
+def predict(model: UprightNet, images: np.ndarray, device: str) -> np.ndarray:
+    """The torch model's output for uint8 images, in batches of 32, no augmentation: unit
+    vectors (N, 3), or for AxisUp the (N, 6) axis probabilities."""
     model.eval()
     out = []
     with torch.no_grad():
         for start in range(0, len(images), 32):
             y = model(_tensor(np.asarray(images[start : start + 32]), device)).cpu().numpy()
             out.append(polar_azimuth_to_vector(y) if model.kind == "angles" else y)
-    vectors = np.concatenate(out).astype(np.float64)
-    return vectors / np.linalg.norm(vectors, axis=1, keepdims=True).clip(1e-12)
+    values = np.concatenate(out).astype(np.float64)
+    if model.kind == "axes":
+        return values
+    return values / np.linalg.norm(values, axis=1, keepdims=True).clip(1e-12)
 
 
 def validate(model: UprightNet, cache: upright_data.PoseCache, device: str) -> dict[str, float]:
-    """Angular error statistics of the model on a validation cache."""
-    errors = np.asarray(
-        rotation.angular_error_deg(predict_vectors(model, cache.images, device), cache.vectors)
-    )
+    """The model's statistics on a selection cache: angular errors (degrees), or for AxisUp
+    the share of wrong axes and the mean negative log-likelihood."""
+    predicted = predict(model, cache.images, device)
+    if model.kind == "axes":
+        labels = upright_data.nearest_axis(cache.vectors)
+        chosen = predicted[np.arange(len(labels)), labels]
+        return {
+            "error_rate": float(np.mean(np.argmax(predicted, axis=1) != labels)),
+            "nll": float(np.mean(-np.log(np.clip(chosen, 1e-12, None)))),
+        }
+    errors = np.asarray(rotation.angular_error_deg(predicted, cache.vectors))
     return {
         "mean_deg": float(errors.mean()),
         "median_deg": float(np.median(errors)),
@@ -74,65 +94,63 @@ def validate(model: UprightNet, cache: upright_data.PoseCache, device: str) -> d
     }
 
 
-def build_caches(args: argparse.Namespace, workdir: Path):
-    """The training and validation pose caches (built once, then reused)."""
-    train_real, val_real = datasets.split_real(datasets.real_panoramas(args.data))
-    if not train_real or not val_real:
-        raise ValueError(f"{args.data}: need panoramas in both the train and validation split")
+def build_data(args: argparse.Namespace, workdir: Path):
+    """The source banks with their sample shares, and the selection cache (built once)."""
+    train_real, _ = datasets.split_real(datasets.real_panoramas(*args.data))
+    fit, select = datasets.selection_fold(train_real)
+    if not fit or not select:
+        raise ValueError(f"{args.data}: need panoramas in both folds of the training split")
     hw = args.input_size
-    tag = f"{hw[1]}x{hw[0]}"
-    train_sources = upright_data.real_sources(train_real)
-    train_caches = [
-        upright_data.build_pose_cache(
-            workdir / f"cache-real-{tag}-{args.real_poses}",
-            train_sources,
-            args.real_poses,
-            hw,
-            args.seed,
-            "real poses",
+    work = 2 * hw[0]  # sources are tilted at twice the model input, then area-downscaled
+    banks = [
+        (
+            upright_data.build_bank(
+                workdir / f"bank-real-{work}-{len(fit)}.npy",
+                upright_data.real_sources(fit),
+                work,
+                "real sources",
+            ),
+            1.0 - (args.synthetic_share if args.synthetic else 0.0),
         )
     ]
     if args.synthetic:
-        synthetic = upright_data.synthetic_sources(
-            args.synthetic, 1_000_000 + args.seed, args.synthetic_height
+        sources = upright_data.synthetic_sources(
+            args.synthetic, SYNTHETIC_SEED + args.seed, args.synthetic_height
         )
-        train_caches.append(
-            upright_data.build_pose_cache(
-                workdir / f"cache-synthetic-{tag}-{args.synthetic}x{args.synthetic_poses}",
-                synthetic,
-                args.synthetic_poses,
-                hw,
-                args.seed + 1,
-                "synthetic poses",
-            )
+        path = workdir / f"bank-synthetic-{work}-{args.synthetic}.npy"
+        banks.append(
+            (upright_data.build_bank(path, sources, work, "synthetic"), args.synthetic_share)
         )
-    val_cache = upright_data.build_pose_cache(
-        workdir / f"cache-val-{tag}-{args.val_poses}",
-        upright_data.real_sources(val_real),
-        args.val_poses,
+    pose_law = upright_data.axis_pose if args.kind == "axes" else upright_data.uniform_pose
+    if args.kind == "axes":
+        pose_rng = np.random.default_rng(args.seed + 2)
+        count = (len(select), args.select_poses)
+        vectors = np.array([pose_law(pose_rng) for _ in range(count[0] * count[1])])
+        vectors = vectors.reshape(*count, 3)
+    else:
+        vectors = poses.dealt_poses(args.select_poses, len(select), args.seed + 2)
+    kind = "axes" if args.kind == "axes" else "lattice"
+    selection = upright_data.build_pose_cache(
+        workdir / f"cache-select-{kind}-{hw[1]}x{hw[0]}-{args.select_poses}",
+        upright_data.real_sources(select),
+        vectors,
         hw,
         args.seed + 2,
-        "validation poses",
+        "selection poses",
+        condition_share=args.condition_share,
     )
-    return train_caches, val_cache
-
-
-def mixed_batches(caches, batch_size: int, rng: np.random.Generator):
-    """Batches drawn from several caches in proportion to their sizes."""
-    sizes = np.array([len(c) for c in caches], dtype=float)
-    streams = [upright_data.batches(c, batch_size, rng) for c in caches]
-    while True:
-        yield next(streams[int(rng.choice(len(caches), p=sizes / sizes.sum()))])
+    return banks, pose_law, selection
 
 
 def run(args: argparse.Namespace) -> int:
-    """Train (or resume), validating every ``--epoch-samples`` samples; export at the end."""
+    """Train (or resume), scoring the selection cache every ``--epoch-samples`` samples;
+    export the best checkpoint at the end."""
     workdir = Path(args.workdir or Path.home() / ".cache/upright360" / f"upright-{args.kind}")
     workdir.mkdir(parents=True, exist_ok=True)
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
-    train_caches, val_cache = build_caches(args, workdir)
+    banks, pose_law, selection = build_data(args, workdir)
 
     head = args.head if args.kind == "vector" else None
     model = UprightNet(
@@ -142,13 +160,26 @@ def run(args: argparse.Namespace) -> int:
         model.parameter_groups(args.lr_new, args.lr_pretrained), momentum=0.9, nesterov=True
     )
     rng = np.random.default_rng(args.seed)
-    stream = mixed_batches(train_caches, args.batch_size, rng)
+    stream = upright_data.tilted_batches(
+        banks, args.batch_size, args.input_size, pose_law, args.condition_share, rng
+    )
+    # the next batch is drawn on a second thread while the model trains on this one
+    prefetch = ThreadPoolExecutor(max_workers=1, thread_name_prefix="batches")
+    steps = 4 if args.kind == "axes" else 0  # quarter turns keep an axis pose on its axis
+
+    def draw() -> tuple[np.ndarray, np.ndarray]:
+        return augment.augment_batch(*next(stream), rng, steps)
+
+    pending = prefetch.submit(draw)
 
     def step() -> tuple[torch.Tensor, int]:
-        images, vectors = augment.augment_batch(*next(stream), rng)
+        nonlocal pending
+        images, vectors = pending.result()
+        pending = prefetch.submit(draw)
         x = _tensor(images, args.device)
         return _loss(model, x, vectors, args.cell_loss_weight), len(images)
 
+    metric = "nll" if args.kind == "axes" else "mean_deg"
     state = run_epochs(
         args,
         workdir,
@@ -156,9 +187,10 @@ def run(args: argparse.Namespace) -> int:
         optimizer,
         rng,
         step,
-        lambda: validate(model, val_cache, args.device),
-        "mean_deg",
+        lambda: validate(model, selection, args.device),
+        metric,
     )
+    prefetch.shutdown(cancel_futures=True)
     if args.export:
         export_upright(model.cpu(), Path(args.export), args.input_size, state)
         print(f"exported {args.export}", flush=True)
