@@ -23,11 +23,11 @@ import time
 
 import numpy as np
 
-from service import rotation as rc
 from service import synthetic
-from service.pipeline import refine_estimate
-from service.refine import detect_segments, refine_upright
-from service.upright import UprightEstimator
+from service.geometry import resample, sphere
+from service.geometry.vanishing import detect_segments, refine_upright
+from service.inference.upright import UprightEstimator
+from service.pipeline.upright import refine_estimate
 
 
 def random_tilt(rng: np.random.Generator, max_tilt_deg: float) -> np.ndarray:
@@ -42,7 +42,7 @@ def random_tilt(rng: np.random.Generator, max_tilt_deg: float) -> np.ndarray:
 def perturb(rng: np.random.Generator, v: np.ndarray, low_deg: float, high_deg: float) -> np.ndarray:
     """``v`` turned by a random angle in [low, high] degrees about a random axis ⟂ v."""
     axis = np.cross(v, rng.normal(size=3))
-    return rc.axis_angle_matrix(axis, math.radians(rng.uniform(low_deg, high_deg))) @ v
+    return sphere.axis_angle_matrix(axis, math.radians(rng.uniform(low_deg, high_deg))) @ v
 
 
 def scene_or_none(seed: int, height: int, kind: str):
@@ -62,8 +62,8 @@ def tilt_and_prior(rng: np.random.Generator, max_tilt_deg: float) -> tuple[np.nd
 
 def refined_error(rgb: np.ndarray, v: np.ndarray, v0: np.ndarray) -> tuple[bool, float]:
     """(refined, error in degrees) of the refinement of ``rgb`` tilted to ``v`` from ``v0``."""
-    result = refine_upright(rc.rotate(rgb, rc.align_rotation(v).T), v0)
-    return result.refined, rc.angular_error_deg(result.vector, v)
+    result = refine_upright(resample.rotate(rgb, sphere.align_rotation(v).T), v0)
+    return result.refined, sphere.angular_error_deg(result.vector, v)
 
 
 def timed(refine, image: np.ndarray, v0: np.ndarray):
@@ -96,16 +96,16 @@ def main() -> None:
         v, v0 = tilt_and_prior(rng, args.max_tilt)
         if scene is None:
             continue
-        image = rc.rotate(scene.rgb, rc.align_rotation(v).T)
+        image = resample.rotate(scene.rgb, sphere.align_rotation(v).T)
         if not times:
             service_refinement(image, v0)  # warm-up: view maps are cached per input size
         result, ms = timed(refine_upright, image, v0)
         times.append(ms)
         checked, ms = timed(service_refinement, image, v0)
         service_times.append(ms)
-        service_errors.append(rc.angular_error_deg(checked.vector, v))
-        errors.append(rc.angular_error_deg(result.vector, v))
-        prior_errors.append(rc.angular_error_deg(v0, v))
+        service_errors.append(sphere.angular_error_deg(checked.vector, v))
+        errors.append(sphere.angular_error_deg(result.vector, v))
+        prior_errors.append(sphere.angular_error_deg(v0, v))
         accepted.append(result.refined)
         if not result.refined:
             rejected.append((seed, scene.params["room_shape"], result.reason))

@@ -16,7 +16,8 @@ import cv2
 import numpy as np
 from timing import median_ms
 
-from service.rotation import align_rotation, pitch_roll_to_vector, rotate, sampling_map
+from service.geometry.resample import rotate, sampling_map
+from service.geometry.sphere import align_rotation, pitch_roll_to_vector
 
 
 def main() -> None:

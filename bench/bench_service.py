@@ -28,10 +28,11 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from service import imageio, rotation
-from service.localserver import ROOT, running_server
-from service.settings import Settings
+from service.api.settings import Settings
+from service.geometry import resample, sphere
+from service.io import codecs
 from service.synthetic import describe, generate, render
+from tests.server import ROOT, running_server
 
 BARE_SEED = 0  # its ground has no tile grid (seed 3's is refined as a room frame)
 
@@ -39,17 +40,15 @@ BARE_SEED = 0  # its ground has no tile grid (seed 3's is refined as a room fram
 def panorama_jpeg(height: int, seed: int = 3, lines: bool = True) -> bytes:
     """A tilted synthetic room as JPEG (rendered at 1024x512 and resized for big sizes), or
     without ``lines`` an outdoor scene with every object removed (ground and sky)."""
-    from service.preprocess import resize_for_model
+    from service.io.pixels import resize_image
 
     if lines:
         scene = generate(seed, height=min(height, 512), kind="indoor").rgb
     else:
         bare = dataclasses.replace(describe(seed, "outdoor"), prisms=[], spheres=[])
         scene = render(bare, min(height, 512)).rgb
-    tilted = rotation.rotate(
-        scene, rotation.align_rotation(rotation.pitch_roll_to_vector(20, 30)).T
-    )
-    return imageio.encode_image(resize_for_model(tilted, (height, 2 * height)), ".jpg", 90)
+    tilted = resample.rotate(scene, sphere.align_rotation(sphere.pitch_roll_to_vector(20, 30)).T)
+    return codecs.encode_image(resize_image(tilted, (height, 2 * height)), ".jpg", 90)
 
 
 def cpu_seconds(pid: int) -> float:
@@ -112,12 +111,12 @@ async def burst(url: str, body: bytes, count: int) -> list[int]:
 def exr_costs(
     depth: np.ndarray, bits: int, zip_level: int, repeats: int = 10
 ) -> tuple[float, float]:
-    """(MB, median ms) of ``imageio.encode_depth_exr(depth, bits)`` at ``zip_level``."""
-    imageio.set_exr_zip_level(zip_level)
+    """(MB, median ms) of ``codecs.encode_depth_exr(depth, bits)`` at ``zip_level``."""
+    codecs.set_exr_zip_level(zip_level)
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
-        data = imageio.encode_depth_exr(depth, bits)
+        data = codecs.encode_depth_exr(depth, bits)
         times.append((time.perf_counter() - start) * 1000)
     return len(data) / 1e6, statistics.median(times)
 
@@ -169,8 +168,8 @@ def main() -> None:
             answer = http.post("/depth?format=npy", files={"image": ("p.jpg", body)})
         depth = np.load(io.BytesIO(answer.raise_for_status().content))
     settings = Settings()
-    for bits in sorted({imageio.FLOAT32_MANTISSA_BITS, settings.exr_mantissa_bits}):
-        for level in sorted({imageio.EXR_DEFAULT_ZIP_LEVEL, settings.exr_zip_level}):
+    for bits in sorted({codecs.FLOAT32_MANTISSA_BITS, settings.exr_mantissa_bits}):
+        for level in sorted({codecs.EXR_DEFAULT_ZIP_LEVEL, settings.exr_zip_level}):
             size_mb, ms = exr_costs(depth, bits, level)
             print(
                 f"depth EXR 2048x1024, {bits} mantissa bits, zip level {level}: "

@@ -18,7 +18,7 @@ import numpy as np
 import onnxruntime as ort
 from timing import median_ms
 
-from service.upright import UprightEstimator
+from service.inference.upright import UprightEstimator
 
 
 def main() -> None:

@@ -36,12 +36,14 @@ from pathlib import Path
 
 import numpy as np
 
-from service import poses, rotation
-from service.eval_upright import image_paths
-from service.pipeline import refine_estimate
-from service.refine import detect_segments, refine_upright
+from service.evaluation import poses
+from service.evaluation.upright import image_paths
+from service.geometry import sphere
+from service.geometry.vanishing import detect_segments, refine_upright
+from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
+from service.inference.upright import UprightEstimator
+from service.pipeline.upright import refine_estimate
 from service.synthetic import generate
-from service.upright import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL, UprightEstimator
 
 
 def tilted_samples(args: argparse.Namespace) -> Iterator[tuple[np.ndarray, str, np.ndarray]]:
@@ -50,7 +52,7 @@ def tilted_samples(args: argparse.Namespace) -> Iterator[tuple[np.ndarray, str, 
         rng = np.random.default_rng(args.seed)
         for i in range(args.synthetic):
             room = generate(2_000_000 + i, height=512, kind="indoor").rgb
-            v = rotation.pitch_roll_to_vector(rng.uniform(-90, 90), rng.uniform(-180, 180))
+            v = sphere.pitch_roll_to_vector(rng.uniform(-90, 90), rng.uniform(-180, 180))
             yield v, "indoor", poses.tilt(room, v)
         return
     if not args.images:
@@ -91,8 +93,8 @@ def main() -> None:
         )
     source = f"{args.synthetic} synthetic rooms" if args.synthetic else f"the {args.split} split"
     truths = [s[0] for s in samples]
-    model_errors = np.array([rotation.angular_error_deg(s[3], s[0]) for s in samples])
-    prior_errors = np.array([rotation.angular_error_deg(s[2], s[0]) for s in samples])
+    model_errors = np.array([sphere.angular_error_deg(s[3], s[0]) for s in samples])
+    prior_errors = np.array([sphere.angular_error_deg(s[2], s[0]) for s in samples])
     kinds = np.array([s[1] for s in samples])
     print(
         f"{len(samples)} samples of {source}; CNN + TTA alone: "
@@ -107,7 +109,7 @@ def main() -> None:
         ]
         answers = [r.vector if r.refined else s[3] for r, s in zip(results, samples, strict=True)]
         errors = np.array(
-            [rotation.angular_error_deg(a, t) for a, t in zip(answers, truths, strict=True)]
+            [sphere.angular_error_deg(a, t) for a, t in zip(answers, truths, strict=True)]
         )
         by_kind = {
             kind: f"{np.mean(errors[kinds == kind] < 5):.1%}" if np.any(kinds == kind) else "-"
@@ -126,7 +128,7 @@ FAR_PRIOR_RANGES_DEG = ((30.0, 45.0), (50.0, 88.0))
 def turned(v: np.ndarray, angle_deg: float, rng: np.random.Generator) -> np.ndarray:
     """``v`` turned by ``angle_deg`` about a random axis perpendicular to it."""
     axis = np.cross(v, rng.normal(size=3))
-    return rotation.axis_angle_matrix(axis / np.linalg.norm(axis), np.radians(angle_deg)) @ v
+    return sphere.axis_angle_matrix(axis / np.linalg.norm(axis), np.radians(angle_deg)) @ v
 
 
 def far_priors(args: argparse.Namespace, estimator: UprightEstimator) -> None:
@@ -141,8 +143,8 @@ def far_priors(args: argparse.Namespace, estimator: UprightEstimator) -> None:
             prior = turned(truth, off, rng)
             result = refine_estimate(tilted, prior, estimator, segments)
             gated = refine_upright(None, prior, segments=segments).vector
-            error = rotation.angular_error_deg(result.vector, truth)
-            gated_error = rotation.angular_error_deg(gated, truth)
+            error = sphere.angular_error_deg(result.vector, truth)
+            gated_error = sphere.angular_error_deg(gated, truth)
             rows[(low, high)].append((kind, off, error, result.refined, gated_error))
     print(
         f"{'prior off':>10} {'n':>5} {'gate<5':>7} {'<5':>7} {'indoor<5':>9} {'worse>2':>8} "

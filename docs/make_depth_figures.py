@@ -14,9 +14,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from service import imageio, poses
-from service.datasets import real_panoramas
-from service.depth import DepthEstimator
+from service.evaluation import poses
+from service.evaluation.datasets import real_panoramas
+from service.inference.depth import DepthEstimator
+from service.io import codecs
 
 DOCS = Path(__file__).resolve().parent
 
@@ -30,8 +31,8 @@ def main() -> None:
     rows = []
     for p in zind:
         rgb = cv2.resize(poses.load_rgb_panorama(p.path), (768, 384), interpolation=cv2.INTER_AREA)
-        rows.append(np.vstack([rgb, imageio.depth_preview(depth.predict(rgb).depth)]))
-    imageio.write_image(DOCS / "real_depth.jpg", np.hstack(rows), quality=85)
+        rows.append(np.vstack([rgb, codecs.depth_preview(depth.predict(rgb).depth)]))
+    codecs.write_image(DOCS / "real_depth.jpg", np.hstack(rows), quality=85)
     print(f"wrote {DOCS / 'real_depth.jpg'} ({len(rows)} ZInD panoramas)")
 
 

@@ -15,8 +15,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from service import imageio
-from service import rotation as rc
+from service.geometry import resample, sphere
+from service.io import codecs
 
 DEFAULT_IMAGE = (
     Path(__file__).resolve().parents[2]
@@ -40,19 +40,19 @@ def main() -> None:
     parser.add_argument("--out", default=str(Path(__file__).with_name("tilted_aligned.jpg")))
     args = parser.parse_args()
 
-    image = imageio.read_image(args.image)[..., :3]
-    v = rc.pitch_roll_to_vector(args.pitch, args.roll)
-    tilted = rc.rotate(image, rc.align_rotation(v).T)
+    image = codecs.read_image(args.image)[..., :3]
+    v = sphere.pitch_roll_to_vector(args.pitch, args.roll)
+    tilted = resample.rotate(image, sphere.align_rotation(v).T)
     if args.estimate == "model":
-        from service.pipeline import estimate_upright
-        from service.upright import UprightEstimator
+        from service.inference.upright import UprightEstimator
+        from service.pipeline.upright import estimate_upright
 
         v_hat = estimate_upright(tilted, UprightEstimator.from_models_dir()).vector
     else:
         v_hat = v
-    aligned = rc.rotate(tilted, rc.align_rotation(v_hat))
+    aligned = resample.rotate(tilted, sphere.align_rotation(v_hat))
     small = [cv2.resize(x, (1024, 512), interpolation=cv2.INTER_AREA) for x in (tilted, aligned)]
-    error = rc.angular_error_deg(v_hat, v)
+    error = sphere.angular_error_deg(v_hat, v)
     sheet = np.concatenate(
         [
             label(small[0], f"input, tilted: pitch {args.pitch:g}, roll {args.roll:g} deg"),
@@ -60,7 +60,7 @@ def main() -> None:
         ],
         axis=0,
     )
-    imageio.write_image(args.out, sheet, quality=85)
+    codecs.write_image(args.out, sheet, quality=85)
     print(f"wrote {args.out}: estimated up vector {error:.2f} deg from the truth")
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from service import imageio
+from service.io import codecs
 from service.synthetic import generate
 
 DOCS = Path(__file__).resolve().parent
@@ -22,7 +22,7 @@ CELL_W, CELL_H, BAR = 512, 256, 22
 
 
 def to_rgb8(image: np.ndarray) -> np.ndarray:
-    """Any image read by ``imageio.read_image`` as RGB uint8."""
+    """Any image read by ``codecs.read_image`` as RGB uint8."""
     if image.dtype == np.uint16:
         image = (image // 257).astype(np.uint8)
     elif image.dtype != np.uint8:
@@ -49,7 +49,7 @@ PERMISSIVE = {"Apache-2.0"}
 def real_panoramas(folder: Path, count: int) -> list[tuple[str, np.ndarray]]:
     """Up to ``count`` indoor panoramas of ``folder`` whose licence allows redistribution
     (``PERMISSIVE`` in its SOURCES.tsv), evenly spread over the sorted list."""
-    from service.datasets import real_panoramas as listed
+    from service.evaluation.datasets import real_panoramas as listed
 
     files = [
         p.path
@@ -57,7 +57,7 @@ def real_panoramas(folder: Path, count: int) -> list[tuple[str, np.ndarray]]:
         if p.kind == "indoor" and p.licence in PERMISSIVE
     ]
     picks = [files[int(i)] for i in np.linspace(0, len(files) - 1, count)] if files else []
-    return [(f"REAL: {path.stem[:58]}", imageio.read_image(path)) for path in dict.fromkeys(picks)]
+    return [(f"REAL: {path.stem[:58]}", codecs.read_image(path)) for path in dict.fromkeys(picks)]
 
 
 def main() -> None:
@@ -79,11 +79,11 @@ def main() -> None:
         cells.append(np.zeros_like(cells[0]))
     rows = [np.hstack(cells[i : i + 4]) for i in range(0, len(cells), 4)]
     sheet = np.vstack(rows)
-    imageio.write_image(DOCS / "synthetic_contact_sheet.jpg", sheet, quality=85)
+    codecs.write_image(DOCS / "synthetic_contact_sheet.jpg", sheet, quality=85)
 
     scene = generate(args.seed + 1, 384, "indoor")
-    figure = np.vstack([scene.rgb, imageio.depth_preview(scene.depth)])
-    imageio.write_image(DOCS / "synthetic_depth.png", figure)
+    figure = np.vstack([scene.rgb, codecs.depth_preview(scene.depth)])
+    codecs.write_image(DOCS / "synthetic_depth.png", figure)
     print(f"wrote {DOCS / 'synthetic_contact_sheet.jpg'} ({sheet.shape[1]}x{sheet.shape[0]})")
     print(f"wrote {DOCS / 'synthetic_depth.png'} (depth {scene.depth.min():.2f}..."
           f"{scene.depth.max():.2f} m)")  # fmt: skip

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from service import localserver
+from tests import server
 
 ROOT = Path(__file__).resolve().parent.parent
 MODELS = ROOT / "models"
@@ -17,7 +17,7 @@ MODELS = ROOT / "models"
 @contextmanager
 def running_server(env: dict[str, str] | None = None, timeout_s: float = 60.0) -> Iterator[str]:
     """A real server with the shipped models (``env`` may override any setting)."""
-    with localserver.running_server(
+    with server.running_server(
         {"UPRIGHT360_MODELS_DIR": str(MODELS), **(env or {})}, timeout_s
     ) as (url, _):
         yield url

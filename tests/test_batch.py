@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 
-from service import imageio
-from service import rotation as rc
-from service.batch import write_ply
-from service.cli import main
+from service.cli.batch import write_ply
+from service.cli.main import main
+from service.geometry import resample, sphere
+from service.io import codecs
 from service.synthetic import generate
 
 
@@ -17,8 +17,8 @@ def test_pipeline_command_writes_every_output(tmp_path):
     inputs = tmp_path / "in"
     inputs.mkdir()
     room = generate(11, height=256, kind="indoor").rgb
-    v = rc.pitch_roll_to_vector(30.0, -25.0)
-    imageio.write_image(inputs / "tilted.jpg", rc.rotate(room, rc.align_rotation(v).T))
+    v = sphere.pitch_roll_to_vector(30.0, -25.0)
+    codecs.write_image(inputs / "tilted.jpg", resample.rotate(room, sphere.align_rotation(v).T))
     (inputs / "broken.jpg").write_bytes(b"not an image")
     out = tmp_path / "out"
     code = main(["pipeline", str(inputs), "--out", str(out), "--ply", "gravity", "--ply-step", "4"])
@@ -26,9 +26,9 @@ def test_pipeline_command_writes_every_output(tmp_path):
     meta = json.loads((out / "tilted.json").read_text())
     assert meta["applied"] and len(meta["upright"]) == 3
     assert meta["refined"] and meta["refine_reason"].startswith("refined")
-    assert imageio.read_depth_exr(out / "tilted.depth.exr").shape == (256, 512)
-    assert imageio.read_image(out / "tilted.depth.png").shape == (256, 512, 3)
-    assert imageio.read_image(out / "tilted.aligned.jpg").shape == (256, 512, 3)
+    assert codecs.read_depth_exr(out / "tilted.depth.exr").shape == (256, 512)
+    assert codecs.read_image(out / "tilted.depth.png").shape == (256, 512, 3)
+    assert codecs.read_image(out / "tilted.aligned.jpg").shape == (256, 512, 3)
     assert (out / "tilted.ply").read_bytes().startswith(b"ply\nformat binary_little_endian")
     assert not (out / "broken.json").exists()
 
@@ -44,9 +44,9 @@ def test_ply_points_lie_at_depth_along_directions(tmp_path):
     record = np.frombuffer(body, dtype=[("p", "<f4", 3), ("c", "u1", 3)])
     np.testing.assert_allclose(np.linalg.norm(record["p"], axis=1), 2.0, rtol=1e-6)
     # gravity frame for a tilted camera: points are rotated by Q(v)
-    v = rc.pitch_roll_to_vector(0.0, 90.0)
-    write_ply(tmp_path / "g.ply", depth, rgb, rc.align_rotation(v), 1)
+    v = sphere.pitch_roll_to_vector(0.0, 90.0)
+    write_ply(tmp_path / "g.ply", depth, rgb, sphere.align_rotation(v), 1)
     g = np.frombuffer(
         (tmp_path / "g.ply").read_bytes()[len(data) - len(body) :], dtype=record.dtype
     )
-    np.testing.assert_allclose(g["p"], record["p"] @ rc.align_rotation(v).T, atol=1e-5)
+    np.testing.assert_allclose(g["p"], record["p"] @ sphere.align_rotation(v).T, atol=1e-5)

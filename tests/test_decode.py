@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from service import imageio
-from service.decode import decode_upload
-from service.errors import ApiError
-from service.image_header import CorruptHeaderError, UnsupportedFormatError, read_header
-from service.settings import Settings
+from service.api.errors import ApiError
+from service.api.settings import Settings
+from service.io import codecs
+from service.io.decode import decode_upload
+from service.io.header import CorruptHeaderError, UnsupportedFormatError, read_header
 
 SETTINGS = Settings(max_upload_bytes=2_000_000, max_width=400, max_height=200)
 
@@ -26,7 +26,7 @@ SETTINGS = Settings(max_upload_bytes=2_000_000, max_width=400, max_height=200)
 def test_header_size_matches_the_encoded_image(ext, channels):
     shape = (37, 74) if channels is None else (37, 74, channels)
     image = np.random.default_rng(0).integers(0, 255, shape).astype(np.uint8)
-    header = read_header(imageio.encode_image(image, ext))
+    header = read_header(codecs.encode_image(image, ext))
     assert (header.width, header.height) == (74, 37)
     assert header.format == {".jpg": "jpeg", ".png": "png", ".webp": "webp", ".tif": "tiff"}[ext]
 
@@ -48,12 +48,12 @@ def error_of(data: bytes) -> tuple[int, str]:
 
 def test_limits_and_aspect():
     ok = np.zeros((100, 200, 3), np.uint8)
-    assert decode_upload(imageio.encode_image(ok, ".png"), SETTINGS).image.shape == (100, 200, 3)
-    assert error_of(imageio.encode_image(np.zeros((250, 500, 3), np.uint8), ".png")) == (
+    assert decode_upload(codecs.encode_image(ok, ".png"), SETTINGS).image.shape == (100, 200, 3)
+    assert error_of(codecs.encode_image(np.zeros((250, 500, 3), np.uint8), ".png")) == (
         413,
         "image_too_large",
     )
-    assert error_of(imageio.encode_image(np.zeros((100, 150, 3), np.uint8), ".png")) == (
+    assert error_of(codecs.encode_image(np.zeros((100, 150, 3), np.uint8), ".png")) == (
         422,
         "not_equirectangular",
     )
@@ -63,10 +63,10 @@ def test_limits_and_aspect():
 
 def test_notes_report_every_change():
     rgba = np.zeros((100, 200, 4), np.uint8)
-    decoded = decode_upload(imageio.encode_image(rgba, ".png"), SETTINGS)
+    decoded = decode_upload(codecs.encode_image(rgba, ".png"), SETTINGS)
     assert decoded.image.shape == (100, 200, 3) and decoded.notes == ["alpha channel dropped"]
     wide = np.zeros((100, 201), np.uint16)
-    decoded = decode_upload(imageio.encode_image(wide, ".png"), SETTINGS)
+    decoded = decode_upload(codecs.encode_image(wide, ".png"), SETTINGS)
     assert decoded.image.shape == (100, 200) and decoded.image.dtype == np.uint16
     assert decoded.notes == ["resized from 201x100 to 200x100 to be exactly 2:1"]
     assert (decoded.width, decoded.height) == (201, 100)

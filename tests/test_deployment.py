@@ -9,8 +9,8 @@ import sys
 
 import yaml
 
-from service.openapi import schema
-from service.settings import Settings
+from service.api.openapi import schema
+from service.api.settings import Settings
 from tests.conftest import ROOT
 from tests.test_readme import readme_commands
 

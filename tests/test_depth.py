@@ -11,11 +11,11 @@ import onnx
 import pytest
 from onnx import TensorProto, helper
 
-from service import rotation as rc
-from service.depth import DepthEstimator, DepthPrediction
-from service.depth_metrics import image_metrics
-from service.manifest import load_manifest
-from service.pipeline import run_pipeline
+from service.evaluation.depth_metrics import image_metrics
+from service.geometry import resample, sphere
+from service.inference.depth import DepthEstimator, DepthPrediction
+from service.inference.manifest import load_manifest
+from service.pipeline.depth import run_pipeline
 
 
 def tiny_inverse_depth_model(folder: Path, kind: str, scale: float, hw=(32, 64)) -> Path:
@@ -101,13 +101,13 @@ class OracleDepth:
 
     def predict_model_size(self, image: np.ndarray) -> DepthPrediction:
         return DepthPrediction(
-            rc.rotate_depth(self.depth_upright, self.view_rotation, (128, 256)), 0.0
+            resample.rotate_depth(self.depth_upright, self.view_rotation, (128, 256)), 0.0
         )
 
 
 def step_scene(height: int = 256) -> np.ndarray:
     """Background 6 m, a near box-like patch 2 m: one sharp depth step."""
-    d = rc.equirect_directions(height, 2 * height)
+    d = sphere.equirect_directions(height, 2 * height)
     depth = np.full(d.shape[:2], 6.0, np.float32)
     depth[(np.abs(d[..., 1]) < 0.3) & (d[..., 0] > 0.6) & (np.abs(d[..., 2]) < 0.4)] = 2.0
     return depth
@@ -115,8 +115,8 @@ def step_scene(height: int = 256) -> np.ndarray:
 
 def test_pipeline_derotated_depth_has_no_value_between_the_two_sides():
     depth_up = step_scene()
-    v = rc.pitch_roll_to_vector(35.0, -50.0)
-    tilted_depth = rc.rotate_depth(depth_up, rc.align_rotation(v).T)
+    v = sphere.pitch_roll_to_vector(35.0, -50.0)
+    tilted_depth = resample.rotate_depth(depth_up, sphere.align_rotation(v).T)
     image = np.zeros((*depth_up.shape, 3), np.uint8)
     oracle = OracleDepth(depth_up)  # the aligned view of the tilted scene is the upright one
     result = run_pipeline(image, None, oracle, threshold_deg=14, upright=v)
@@ -132,17 +132,17 @@ def test_pipeline_threshold_and_keep_aligned_options():
     depth_up = step_scene(128)
     image = np.zeros((128, 256, 3), np.uint8)
     oracle = OracleDepth(depth_up)
-    small_tilt = rc.pitch_roll_to_vector(5.0, 3.0)
+    small_tilt = sphere.pitch_roll_to_vector(5.0, 3.0)
     result = run_pipeline(image, None, oracle, threshold_deg=14, upright=small_tilt)
     assert not result.applied and result.aligned_image is image
-    np.testing.assert_allclose(result.tilt_deg, rc.tilt_deg(small_tilt))
-    big = rc.pitch_roll_to_vector(40.0, 0.0)
+    np.testing.assert_allclose(result.tilt_deg, sphere.tilt_deg(small_tilt))
+    big = sphere.pitch_roll_to_vector(40.0, 0.0)
     kept = run_pipeline(image, None, oracle, threshold_deg=14, upright=big, derotate=False)
     assert kept.applied and not kept.derotated
     # kept in the aligned frame: the aligned view of this tilted scene is the upright scene
     assert np.mean(np.isclose(kept.depth, depth_up)) > 0.99
     derotated = run_pipeline(image, None, oracle, threshold_deg=14, upright=big)
-    tilted = rc.rotate_depth(depth_up, rc.align_rotation(big).T)  # the input's own frame
+    tilted = resample.rotate_depth(depth_up, sphere.align_rotation(big).T)  # the input's own frame
     assert np.mean(np.isclose(derotated.depth, tilted)) > 0.97
     near_kept, near_derotated = kept.depth == 2.0, derotated.depth == 2.0
     assert np.sum(near_kept & near_derotated) < 0.5 * np.sum(near_kept)  # the step moved

@@ -7,8 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from service import eval_upright, imageio
-from service import rotation as rc
+from service.evaluation import upright as eval_upright
+from service.geometry import sphere
+from service.io import codecs
 
 
 def test_summary_statistics_by_hand():
@@ -42,7 +43,7 @@ def test_eval_upright_command_end_to_end(tmp_path):
     """A real exported model on real files: the figures and the JSON come out consistent."""
     import torch
 
-    from service.cli import main
+    from service.cli.main import main
     from training.export import export_upright
     from training.upright_model import UprightNet
 
@@ -53,10 +54,10 @@ def test_eval_upright_command_end_to_end(tmp_path):
     )
     images = tmp_path / "images"
     images.mkdir()
-    d = rc.equirect_directions(128, 256)
+    d = sphere.equirect_directions(128, 256)
     for k in range(2):
         sky = (0.5 + 0.5 * d[..., 2:3] * [1.0, 0.8 - 0.3 * k, 0.3]) * 255
-        imageio.write_image(images / f"p{k}.png", sky.astype(np.uint8))
+        codecs.write_image(images / f"p{k}.png", sky.astype(np.uint8))
     out = tmp_path / "out"
     code = main(
         [
@@ -80,7 +81,7 @@ def test_eval_upright_command_end_to_end(tmp_path):
     assert results["VectorUp"]["count"] == 6
     assert results["VectorUp"]["max_cell_median_deg"] is None  # 6 poses: no cell has 3
     for name in ("upright_percentiles.png", "upright_cells.png"):
-        assert imageio.read_image(out / name).shape[2] == 3
+        assert codecs.read_image(out / name).shape[2] == 3
 
 
 def test_by_kind_and_made_worse_shares():

@@ -6,7 +6,7 @@ import numpy as np
 import OpenEXR
 import pytest
 
-from service import imageio
+from service.io import codecs
 
 
 def test_depth_exr_round_trip_and_header(tmp_path):
@@ -15,11 +15,11 @@ def test_depth_exr_round_trip_and_header(tmp_path):
     depth[1, 1] = np.inf
     depth[2, 2] = -1.0
     path = tmp_path / "d.exr"
-    imageio.write_depth_exr(path, depth)
+    codecs.write_depth_exr(path, depth)
     exr = OpenEXR.File(str(path), separate_channels=True)
     assert list(exr.channels()) == ["Y"]
     assert exr.header()["compression"] == OpenEXR.ZIP_COMPRESSION
-    back = imageio.read_depth_exr(path)
+    back = codecs.read_depth_exr(path)
     assert back.dtype == np.float32 and back.shape == depth.shape
     assert back[0, 0] == 0 and back[1, 1] == 0 and back[2, 2] == 0
     mask = np.ones_like(depth, bool)
@@ -34,63 +34,63 @@ def test_rounded_mantissa_is_within_half_a_step_and_compresses(bits):
     smooth = 0.3 + 40.0 * (1.0 + np.sin(rows / 40.0) * np.cos(cols / 60.0))
     noise = np.random.default_rng(1).uniform(-1e-4, 1e-4, smooth.shape)
     depth = (smooth * (1.0 + noise)).astype(np.float32)
-    rounded = imageio.round_mantissa(depth, bits)
+    rounded = codecs.round_mantissa(depth, bits)
     relative = np.abs(rounded.astype(np.float64) - depth) / depth
     assert relative.max() <= 2.0 ** -(bits + 1)
     # the value is the nearest one with that many bits: one step further is always worse
     step = 2.0 ** np.floor(np.log2(depth.astype(np.float64))) * 2.0**-bits
     assert np.all(np.abs(rounded - depth) <= step / 2 + 1e-12)
     assert np.all(rounded.view(np.uint32) & np.uint32((1 << (23 - bits)) - 1) == 0)
-    exact = imageio.encode_depth_exr(depth)
-    small = imageio.encode_depth_exr(depth, bits)
+    exact = codecs.encode_depth_exr(depth)
+    small = codecs.encode_depth_exr(depth, bits)
     assert len(small) < 0.7 * len(exact)
-    np.testing.assert_array_equal(imageio.decode_depth_exr(small), rounded)
+    np.testing.assert_array_equal(codecs.decode_depth_exr(small), rounded)
 
 
 def test_zip_level_trades_size_for_speed_and_stays_exact():
     rows, cols = np.mgrid[0:512, 0:1024]
     depth = (2.0 + np.sin(rows / 30.0) * np.cos(cols / 45.0) + rows / 400.0).astype(np.float32)
-    depth = imageio.round_mantissa(depth, 12)
+    depth = codecs.round_mantissa(depth, 12)
     sizes = {}
     try:
         for level in (1, 9):
-            imageio.set_exr_zip_level(level)
-            data = imageio.encode_depth_exr(depth)
-            np.testing.assert_array_equal(imageio.decode_depth_exr(data), depth)
+            codecs.set_exr_zip_level(level)
+            data = codecs.encode_depth_exr(depth)
+            np.testing.assert_array_equal(codecs.decode_depth_exr(data), depth)
             sizes[level] = len(data)
     finally:
-        imageio.set_exr_zip_level(imageio.EXR_DEFAULT_ZIP_LEVEL)
+        codecs.set_exr_zip_level(codecs.EXR_DEFAULT_ZIP_LEVEL)
     assert sizes[9] < 0.95 * sizes[1]
     for level in (0, 10):
         with pytest.raises(ValueError, match="zip level"):
-            imageio.set_exr_zip_level(level)
+            codecs.set_exr_zip_level(level)
 
 
 def test_full_mantissa_and_bad_bit_counts():
     depth = np.array([[1.0, 1.0000001, 3.3]], np.float32)
-    np.testing.assert_array_equal(imageio.round_mantissa(depth, 23), depth)
+    np.testing.assert_array_equal(codecs.round_mantissa(depth, 23), depth)
     for bits in (0, 24):
         with pytest.raises(ValueError, match="bits"):
-            imageio.round_mantissa(depth, bits)
+            codecs.round_mantissa(depth, bits)
 
 
 def test_depth_exr_rejects_garbage_and_wrong_channels():
     with pytest.raises(ValueError, match="OpenEXR"):
-        imageio.decode_depth_exr(b"not an exr")
+        codecs.decode_depth_exr(b"not an exr")
     import io
 
     stream = io.BytesIO()
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     OpenEXR.File(header, {"Z": np.ones((4, 8), np.float32)}).write(stream)
     with pytest.raises(ValueError, match="'Y'"):
-        imageio.decode_depth_exr(stream.getvalue())
+        codecs.decode_depth_exr(stream.getvalue())
 
 
 def test_png16_is_millimetres():
     depth = np.array([[0.0, 1.2345, 70.0, np.nan]], np.float32)
-    png = imageio.depth_to_png16(depth)
+    png = codecs.depth_to_png16(depth)
     np.testing.assert_array_equal(png, [[0, 1234, 65535, 0]])
-    back = imageio.decode_depth_png16(imageio.encode_depth_png16(depth))
+    back = codecs.decode_depth_png16(codecs.encode_depth_png16(depth))
     np.testing.assert_allclose(back, [[0, 1.234, 65.535, 0]], atol=1e-6)
 
 
@@ -101,8 +101,8 @@ def test_colour_round_trip_keeps_bit_depth_and_rgb_order(tmp_path, ext, dtype, c
     shape = (8, 16) if channels is None else (8, 16, channels)
     image = np.random.default_rng(1).integers(0, np.iinfo(dtype).max, shape).astype(dtype)
     path = tmp_path / f"i{ext}"
-    imageio.write_image(path, image)
-    back = imageio.read_image(path)
+    codecs.write_image(path, image)
+    back = codecs.read_image(path)
     assert back.dtype == dtype
     np.testing.assert_array_equal(back, image)
 
@@ -110,21 +110,21 @@ def test_colour_round_trip_keeps_bit_depth_and_rgb_order(tmp_path, ext, dtype, c
 def test_rgb_order_is_kept():
     red = np.zeros((4, 8, 3), np.uint8)
     red[..., 0] = 255
-    back = imageio.decode_image(imageio.encode_image(red, ".png"))
+    back = codecs.decode_image(codecs.encode_image(red, ".png"))
     assert back[0, 0].tolist() == [255, 0, 0]
 
 
 def test_decode_garbage_raises():
     with pytest.raises(ValueError, match="decode"):
-        imageio.decode_image(b"\x00\x01garbage")
+        codecs.decode_image(b"\x00\x01garbage")
     with pytest.raises(ValueError, match="decode"):
-        imageio.decode_image(b"")
+        codecs.decode_image(b"")
 
 
 def test_depth_preview_marks_invalid_black():
     depth = np.linspace(1, 10, 64, dtype=np.float32).reshape(4, 16)
     depth[0, 0] = 0
-    preview = imageio.depth_preview(depth)
+    preview = codecs.depth_preview(depth)
     assert preview.shape == (4, 16, 3) and preview.dtype == np.uint8
     assert preview[0, 0].tolist() == [0, 0, 0]
     assert not np.array_equal(preview[1, 0], preview[3, 15])

@@ -11,11 +11,13 @@ import onnxruntime as ort
 import pytest
 from onnx import numpy_helper
 
-from service import poses, preprocess
-from service import rotation as rc
-from service.manifest import load_manifest
+from service.evaluation import poses
+from service.geometry import sphere
+from service.inference import preprocess
+from service.inference.manifest import DEFAULT_MODELS_DIR, load_manifest
+from service.inference.upright import UprightEstimator
+from service.io import pixels
 from service.synthetic import generate
-from service.upright import DEFAULT_MODELS_DIR, UprightEstimator
 
 
 def tilted_scenes(count: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -23,7 +25,7 @@ def tilted_scenes(count: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
     rng = np.random.default_rng(seed)
     out = []
     for i in range(count):
-        v = rc.pitch_roll_to_vector(*rng.uniform(-40, 40, 2))
+        v = sphere.pitch_roll_to_vector(*rng.uniform(-40, 40, 2))
         scene = generate(seed + i, height=256, kind="indoor" if i % 3 else "outdoor").rgb
         out.append((poses.tilt(scene, v), v))
     return out
@@ -47,7 +49,7 @@ def test_shipped_int8_model_gives_the_same_answers_on_every_x86_cpu():
     batch = np.concatenate(
         [
             preprocess.normalise(
-                preprocess.resize_for_model(image, (spec.height, spec.width)), spec.mean, spec.std
+                pixels.resize_image(image, (spec.height, spec.width)), spec.mean, spec.std
             )
             for image, _ in tilted_scenes(12, 4_100_000)
         ]
@@ -61,7 +63,7 @@ def test_shipped_int8_model_gives_the_same_answers_on_every_x86_cpu():
         options.graph_optimization_level = level
         session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
         answers.append(session.run(None, {spec.name: batch})[0])
-    gaps = np.asarray(rc.angular_error_deg(*answers))
+    gaps = np.asarray(sphere.angular_error_deg(*answers))
     assert np.median(gaps) < 0.6 and gaps.max() < 3.0, gaps
 
 
@@ -78,8 +80,8 @@ def test_shipped_int8_model_follows_the_float_model():
     for image, v in tilted_scenes(12, 4_100_000):
         a = float_model.estimate(image).vector
         b = int8_model.estimate(image).vector
-        gaps.append(rc.angular_error_deg(a, b))
-        errors.append((rc.angular_error_deg(a, v), rc.angular_error_deg(b, v)))
+        gaps.append(sphere.angular_error_deg(a, b))
+        errors.append((sphere.angular_error_deg(a, v), sphere.angular_error_deg(b, v)))
     gaps_arr, errors_arr = np.array(gaps), np.array(errors)
     assert np.median(gaps_arr) < 1.5 and gaps_arr.max() < 5.0, gaps_arr
     # as accurate as the float model on scenes neither saw (both well under a random 90 deg)
@@ -110,7 +112,7 @@ def test_quantize_command_writes_a_working_int8_model(tmp_path):
     float_model = UprightEstimator.from_models_dir(tmp_path, "upright", 1)
     int8_model = UprightEstimator.from_models_dir(tmp_path, "small-int8", 1)
     gaps = [
-        rc.angular_error_deg(float_model.estimate(im).vector, int8_model.estimate(im).vector)
+        sphere.angular_error_deg(float_model.estimate(im).vector, int8_model.estimate(im).vector)
         for im, _ in tilted_scenes(4, 4_200_000)
     ]
     assert np.median(gaps) < 5.0, gaps

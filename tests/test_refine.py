@@ -10,10 +10,9 @@ import cv2
 import numpy as np
 import pytest
 
-from service import rotation as rc
 from service import synthetic
-from service.pipeline import combined_confidence, estimate_upright, frame_search, refine_estimate
-from service.refine import (
+from service.geometry import resample, sphere
+from service.geometry.vanishing import (
     MIN_CONVERGING_LINES,
     MIN_MANHATTAN_DEG,
     LineSegments,
@@ -25,15 +24,21 @@ from service.refine import (
     refine_upright,
     room_axes,
 )
-from service.upright import UprightEstimator
+from service.inference.upright import UprightEstimator
+from service.pipeline.upright import (
+    combined_confidence,
+    estimate_upright,
+    frame_search,
+    refine_estimate,
+)
 from tests.conftest import MODELS
 
 # seed -> true up vector of the tilted room (seeds 0..3: box, box, L-shaped, box)
 TILTS = {
-    0: rc.pitch_roll_to_vector(18.0, -25.0),
-    1: rc.pitch_roll_to_vector(-30.0, 10.0),
-    2: rc.pitch_roll_to_vector(5.0, 33.0),
-    3: rc.pitch_roll_to_vector(-12.0, -8.0),
+    0: sphere.pitch_roll_to_vector(18.0, -25.0),
+    1: sphere.pitch_roll_to_vector(-30.0, 10.0),
+    2: sphere.pitch_roll_to_vector(5.0, 33.0),
+    3: sphere.pitch_roll_to_vector(-12.0, -8.0),
 }
 
 
@@ -44,7 +49,7 @@ def scene(seed: int, kind: str = "indoor") -> synthetic.SyntheticScene:
 
 def tilted(image: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``image`` (upright) as if its up vector were ``v``."""
-    return rc.rotate(image, rc.align_rotation(v).T)
+    return resample.rotate(image, sphere.align_rotation(v).T)
 
 
 @functools.cache
@@ -57,7 +62,7 @@ def perturb(v: np.ndarray, angle_deg: float, towards: float = 0.7) -> np.ndarray
     e1 = np.cross(v, [1.0, 0.0, 0.0])
     e1 /= np.linalg.norm(e1)
     axis = math.cos(towards) * e1 + math.sin(towards) * np.cross(v, e1)
-    return rc.axis_angle_matrix(axis, math.radians(angle_deg)) @ v
+    return sphere.axis_angle_matrix(axis, math.radians(angle_deg)) @ v
 
 
 def wall_yaw(seed: int) -> float:
@@ -76,15 +81,15 @@ def test_refines_tilted_rooms(seed):
     v = TILTS[seed]
     v0 = perturb(v, 10.0, towards=seed)
     result = refine_upright(tilted_room(seed), v0)
-    error = rc.angular_error_deg(result.vector, v)
+    error = sphere.angular_error_deg(result.vector, v)
     assert result.refined and result.reason == "refined"
     assert error < 0.5, error
-    assert error < rc.angular_error_deg(v0, v) / 20.0  # far better than the prior
+    assert error < sphere.angular_error_deg(v0, v) / 20.0  # far better than the prior
     assert np.linalg.norm(result.vector) == pytest.approx(1.0)
     assert result.inliers >= 20 and result.azimuth_coverage >= 3 and result.lines >= 12
     assert result.residual_deg < 0.5
     assert 0.3 < result.confidence <= 1.0
-    assert result.correction_deg == pytest.approx(rc.angular_error_deg(result.vector, v0))
+    assert result.correction_deg == pytest.approx(sphere.angular_error_deg(result.vector, v0))
 
 
 def test_precomputed_segments_give_the_same_result():
@@ -94,7 +99,7 @@ def test_precomputed_segments_give_the_same_result():
     assert len(segments) > 100
     a, b = refine_upright(image, v0), refine_upright(None, v0, segments=segments)
     np.testing.assert_array_equal(a.vector, b.vector)
-    assert rc.angular_error_deg(a.vector, TILTS[3]) < 0.5
+    assert sphere.angular_error_deg(a.vector, TILTS[3]) < 0.5
     with pytest.raises(ValueError, match="image or its segments"):
         refine_upright(None, v0)
 
@@ -106,13 +111,13 @@ def test_sign_follows_the_prior():
     v0 = perturb(-v, 10.0)
     result = refine_upright(tilted_room(0), v0)
     assert result.refined
-    assert rc.angular_error_deg(result.vector, -v) < 0.5
+    assert sphere.angular_error_deg(result.vector, -v) < 0.5
     assert float(result.vector @ v0) > 0
     # a wide gate and a prior 60 degrees off: whatever is found keeps the prior's hemisphere
     v0 = perturb(v, 60.0, towards=2.0)
     result = refine_upright(tilted_room(0), v0, max_deviation_deg=70.0)
     assert float(result.vector @ v0) > 0
-    assert rc.angular_error_deg(result.vector, v0) <= 70.0
+    assert sphere.angular_error_deg(result.vector, v0) <= 70.0
 
 
 def bare_outdoor(seed: int) -> np.ndarray:
@@ -142,7 +147,7 @@ def test_falls_back_without_lines(name):
     v0 = np.array([0.2, -0.3, 2.0])  # not unit length: the fallback is v0 normalised
     result = refine_upright(image, v0)
     assert not result.refined
-    np.testing.assert_array_equal(result.vector, rc.as_unit_vector(v0))
+    np.testing.assert_array_equal(result.vector, sphere.as_unit_vector(v0))
     assert result.reason and result.reason != "refined"
     assert result.confidence < 0.3
 
@@ -152,22 +157,22 @@ def test_outdoor_scene_with_buildings_is_refined():
     v = TILTS[2]
     result = refine_upright(tilted(scene(0, "outdoor").rgb, v), perturb(v, 10.0))
     assert result.refined
-    assert rc.angular_error_deg(result.vector, v) < 0.5
+    assert sphere.angular_error_deg(result.vector, v) < 0.5
 
 
 def test_far_prior_is_not_refined_to_a_wrong_vertical():
     v = TILTS[0]
     image = tilted_room(0)
-    up_to_image = rc.align_rotation(v).T  # upright frame -> the tilted image's frame
+    up_to_image = sphere.align_rotation(v).T  # upright frame -> the tilted image's frame
     for seed_yaw_offset in (45.0, 0.0):  # between two room axes, then towards one
         lam = math.radians(wall_yaw(0) + seed_yaw_offset)
-        v0 = up_to_image @ rc.lonlat_to_direction(lam, math.radians(10.0))  # 80 degrees off
+        v0 = up_to_image @ sphere.lonlat_to_direction(lam, math.radians(10.0))  # 80 degrees off
         result = refine_upright(image, v0)
         # the documented contract: v0 itself, or a vertical within the gate of v0
         if result.refined:
-            assert rc.angular_error_deg(result.vector, v0) <= 30.0
+            assert sphere.angular_error_deg(result.vector, v0) <= 30.0
         else:
-            np.testing.assert_array_equal(result.vector, rc.as_unit_vector(v0))
+            np.testing.assert_array_equal(result.vector, sphere.as_unit_vector(v0))
         if seed_yaw_offset == 45.0:  # no line family within 30 degrees: it must fall back
             assert not result.refined
 
@@ -187,7 +192,7 @@ def test_input_dtypes_and_sizes():
     for name, image in variants.items():
         result = refine_upright(image, v0)
         assert result.refined, name
-        assert rc.angular_error_deg(result.vector, v) < 0.5, name
+        assert sphere.angular_error_deg(result.vector, v) < 0.5, name
     with pytest.raises(ValueError, match="equirectangular"):
         refine_upright(rgb[:, :500], v0)
     with pytest.raises(ValueError):
@@ -210,8 +215,8 @@ def test_meridian_edges_give_great_circles_through_the_poles():
 
 
 def test_azimuth_sectors_and_distinct_lines():
-    v = rc.as_unit_vector([0.2, 0.1, 1.0])
-    e1 = rc.as_unit_vector(np.cross(v, [1.0, 0.0, 0.0]))
+    v = sphere.as_unit_vector([0.2, 0.1, 1.0])
+    e1 = sphere.as_unit_vector(np.cross(v, [1.0, 0.0, 0.0]))
     e2 = np.cross(v, e1)
     angles = np.radians([11.0, 13.0, 101.0, 191.0, 281.0, 152.0])
     mids = np.cos(angles)[:, None] * e1 + np.sin(angles)[:, None] * e2
@@ -237,8 +242,8 @@ def test_manhattan_yaw_faces_a_wall():
     assert yaw is not None and yaw_difference(yaw, wall_yaw(0)) < 0.5
     # the rotation it documents puts a room axis at the image centre: the wall direction of
     # the aligned image, turned by yaw_matrix(yaw), is (nearly) +-x or +-y
-    wall = rc.lonlat_to_direction(math.radians(wall_yaw(0)), 0.0)
-    turned = rc.yaw_matrix(math.radians(yaw)) @ wall
+    wall = sphere.lonlat_to_direction(math.radians(wall_yaw(0)), 0.0)
+    turned = sphere.yaw_matrix(math.radians(yaw)) @ wall
     assert np.abs(turned).max() > math.cos(math.radians(0.5))
     assert manhattan_yaw(lineless_images()["noise"], [0.0, 0.0, 1.0]) is None
 
@@ -247,11 +252,11 @@ def test_manhattan_evidence_accepts_a_vertical_outnumbered_by_horizontal_edges()
     # a room whose long floor and ceiling edges outnumber its vertical ones near the prior:
     # too small a support share on its own, but the horizontal vanishing points of a frame
     # with that vertical gather thousands of degrees of segments
-    v = rc.pitch_roll_to_vector(-35.45, -79.77)
+    v = sphere.pitch_roll_to_vector(-35.45, -79.77)
     room = tilted(synthetic.generate(2_000_005, 512, kind="indoor").rgb, v)
     v0 = perturb(v, 10.0)
     result = refine_upright(room, v0)
-    assert result.refined and rc.angular_error_deg(result.vector, v) < 0.3
+    assert result.refined and sphere.angular_error_deg(result.vector, v) < 0.3
     assert result.support_share < 0.35 and result.manhattan_deg >= MIN_MANHATTAN_DEG
     strict = refine_upright(room, v0, min_manhattan_deg=math.inf, min_converging_lines=math.inf)
     assert not strict.refined and "horizontal vanishing points" in strict.reason
@@ -267,8 +272,8 @@ def leaning_trunks(
     at random angles. Many lines through points near the zenith, none exactly through it, and
     as many long segments that miss it; no room frame."""
     rng = np.random.default_rng(7)
-    d = rc.equirect_directions(height, 2 * height)
-    lat = np.degrees(rc.latitudes(height))[:, None]
+    d = sphere.equirect_directions(height, 2 * height)
+    lat = np.degrees(sphere.latitudes(height))[:, None]
     image = cv2.GaussianBlur(rng.normal(150, 40, (height, 2 * height)), (0, 0), 4)
 
     def paint(normal: np.ndarray, centre: np.ndarray, half_arc_deg: float, where=True) -> None:
@@ -276,13 +281,13 @@ def leaning_trunks(
         image[on & (d @ centre > math.cos(math.radians(half_arc_deg))) & where] = 40.0
 
     for lon in rng.uniform(0, 2 * math.pi, count):
-        top = perturb(rc.UP, rng.uniform(0, lean_deg), rng.uniform(0, 6.3))
-        foot = rc.lonlat_to_direction(lon, 0.0)
+        top = perturb(sphere.UP, rng.uniform(0, lean_deg), rng.uniform(0, 6.3))
+        foot = sphere.lonlat_to_direction(lon, 0.0)
         paint(np.cross(top, foot), foot, 60.0, (lat > -40) & (lat < 30))
     for _ in range(branches):
         lon, lat_rad = rng.uniform(0, 2 * math.pi), math.radians(rng.uniform(0, 30))
-        centre = rc.lonlat_to_direction(lon, lat_rad)
-        east = np.cross(rc.UP, centre)
+        centre = sphere.lonlat_to_direction(lon, lat_rad)
+        east = np.cross(sphere.UP, centre)
         east /= np.linalg.norm(east)
         slope = math.radians(rng.choice([-1, 1]) * rng.uniform(60, 85))  # from the horizontal
         along = math.cos(slope) * east + math.sin(slope) * np.cross(centre, east)
@@ -297,7 +302,7 @@ def test_converging_lines_accept_a_vertical_without_a_room_frame():
     forest = tilted(leaning_trunks(), v)
     v0 = perturb(v, 12.0)
     result = refine_upright(forest, v0)
-    assert result.refined and rc.angular_error_deg(result.vector, v) < 1.5
+    assert result.refined and sphere.angular_error_deg(result.vector, v) < 1.5
     assert result.support_share < 0.35 and result.manhattan_deg < MIN_MANHATTAN_DEG
     assert result.lines >= MIN_CONVERGING_LINES
     strict = refine_upright(forest, v0, min_converging_lines=math.inf)
@@ -331,27 +336,27 @@ def test_the_line_family_of_a_room_frame_beats_a_stronger_bundle_near_it():
     # and a bundle of more vertical-looking lines meeting 6 degrees from the true vertical
     # (curtain folds, say): the bundle has more support, the room's frame explains more
     rng = np.random.default_rng(4)
-    up = rc.UP
+    up = sphere.UP
     bundle_point = perturb(up, 6.0)
-    walls = [rc.lonlat_to_direction(math.radians(a), 0.0) for a in (0.0, 90.0)]
+    walls = [sphere.lonlat_to_direction(math.radians(a), 0.0) for a in (0.0, 90.0)]
     vertical, bundle, horizontal = [], [], []
     for az in rng.uniform(0, 2 * math.pi, 30):
-        vertical.append(arc(rc.lonlat_to_direction(az, math.radians(10)), up, 7.0))
+        vertical.append(arc(sphere.lonlat_to_direction(az, math.radians(10)), up, 7.0))
     for az in rng.uniform(0, 2 * math.pi, 36):
-        bundle.append(arc(rc.lonlat_to_direction(az, math.radians(10)), bundle_point, 7.0))
+        bundle.append(arc(sphere.lonlat_to_direction(az, math.radians(10)), bundle_point, 7.0))
     for k in range(48):
-        centre = rc.lonlat_to_direction(
+        centre = sphere.lonlat_to_direction(
             rng.uniform(0, 2 * math.pi), math.radians(rng.choice([-35, 35]))
         )
         horizontal.append(arc(centre, walls[k % 2], 7.0))
-    tilt = rc.align_rotation(TILTS[1]).T  # upright frame -> image frame
+    tilt = sphere.align_rotation(TILTS[1]).T  # upright frame -> image frame
     v, p = tilt @ up, tilt @ bundle_point
-    v0 = perturb(rc.as_unit_vector(v + p), 8.0)
+    v0 = perturb(sphere.as_unit_vector(v + p), 8.0)
     room = refine_upright(None, v0, segments=segments_of(vertical + bundle + horizontal, tilt))
-    assert room.refined and rc.angular_error_deg(room.vector, v) < 0.05
+    assert room.refined and sphere.angular_error_deg(room.vector, v) < 0.05
     # without the floor and ceiling edges nothing tells the families apart: the bundle wins
     no_frame = refine_upright(None, v0, segments=segments_of(vertical + bundle, tilt))
-    assert no_frame.refined and rc.angular_error_deg(no_frame.vector, p) < 0.05
+    assert no_frame.refined and sphere.angular_error_deg(no_frame.vector, p) < 0.05
 
 
 def test_manhattan_support_is_large_only_at_a_room_frame():
@@ -380,7 +385,7 @@ def test_a_prior_beyond_the_gate_is_refined_through_the_room_frame():
     segments = detect_segments(image)
     assert not refine_upright(None, v0, segments=segments).refined
     result = refine_estimate(image, v0, shipped_vectorup(), segments)
-    assert result.refined and rc.angular_error_deg(result.vector, v) < 0.5
+    assert result.refined and sphere.angular_error_deg(result.vector, v) < 0.5
     assert "the CNN sees the result" in result.reason
     assert result.manhattan_deg >= MIN_MANHATTAN_DEG
 
@@ -391,15 +396,15 @@ def test_a_horizontal_room_axis_near_the_prior_gives_way_to_the_axis_the_cnn_see
     # and among the six signed axes of the room frame it sees only the true one upright
     v = TILTS[0]
     image = tilted_room(0)
-    up_to_image = rc.align_rotation(v).T
+    up_to_image = sphere.align_rotation(v).T
     axis_lon = math.radians(wall_yaw(0))
-    v0 = up_to_image @ rc.lonlat_to_direction(axis_lon, math.radians(35.0))
-    horizontal_axis = up_to_image @ rc.lonlat_to_direction(axis_lon, 0.0)
+    v0 = up_to_image @ sphere.lonlat_to_direction(axis_lon, math.radians(35.0))
+    horizontal_axis = up_to_image @ sphere.lonlat_to_direction(axis_lon, 0.0)
     segments = detect_segments(image)
     wide = refine_upright(None, v0, max_deviation_deg=45.0, segments=segments)
-    assert wide.refined and rc.angular_error_deg(wide.vector, horizontal_axis) < 1.0
+    assert wide.refined and sphere.angular_error_deg(wide.vector, horizontal_axis) < 1.0
     result = refine_estimate(image, v0, shipped_vectorup(), segments)
-    assert result.refined and rc.angular_error_deg(result.vector, v) < 0.5
+    assert result.refined and sphere.angular_error_deg(result.vector, v) < 0.5
     assert result.reason.startswith("room frame")
 
 
@@ -411,9 +416,9 @@ def test_an_upside_down_prior_is_turned_over_by_the_room_frame(seed):
     v0 = perturb(v, 170.0)
     segments = detect_segments(image)
     inverted = refine_upright(None, v0, segments=segments)  # the sign follows the prior
-    assert inverted.refined and rc.angular_error_deg(inverted.vector, -v) < 0.5
+    assert inverted.refined and sphere.angular_error_deg(inverted.vector, -v) < 0.5
     result = refine_estimate(image, v0, shipped_vectorup(), segments)
-    assert result.refined and rc.angular_error_deg(result.vector, v) < 0.5
+    assert result.refined and sphere.angular_error_deg(result.vector, v) < 0.5
     assert result.reason.startswith("room frame")
 
 
@@ -425,7 +430,7 @@ def test_room_axes_are_the_frame_of_the_room():
     gram = np.array(axes) @ np.array(axes).T
     np.testing.assert_allclose(gram, np.eye(3), atol=1e-9)  # orthonormal
     # the horizontal axes are the room's walls: in the upright frame at the wall's longitude
-    upright = [rc.align_rotation(v) @ a for a in axes[1:]]
+    upright = [sphere.align_rotation(v) @ a for a in axes[1:]]
     longitudes = sorted(math.degrees(math.atan2(-u[1], u[0])) for u in upright)
     assert any(yaw_difference(lon, wall_yaw(1)) < 1.0 for lon in longitudes)
     assert max(abs(u[2]) for u in upright) < math.sin(math.radians(1.0))
@@ -436,7 +441,10 @@ def test_frame_search_needs_a_room_frame(name):
     image = lineless_images()[name]
     assert (
         frame_search(
-            image, rc.as_unit_vector([0.9, 0.1, -0.3]), shipped_vectorup(), detect_segments(image)
+            image,
+            sphere.as_unit_vector([0.9, 0.1, -0.3]),
+            shipped_vectorup(),
+            detect_segments(image),
         )
         is None
     )
@@ -446,9 +454,9 @@ def test_a_tiled_ground_is_a_frame_whose_upright_axis_the_cnn_picks():
     # the tile grid's two line families and the ground's normal: refine_upright alone finds
     # no vertical (3 distinct lines), the CNN sees only the ground's normal upright
     image = lineless_images()["tiled ground"]
-    v0 = rc.as_unit_vector([0.9, 0.1, -0.3])  # 139 degrees off
+    v0 = sphere.as_unit_vector([0.9, 0.1, -0.3])  # 139 degrees off
     result = frame_search(image, v0, shipped_vectorup(), detect_segments(image))
-    assert result is not None and rc.angular_error_deg(result.vector, TILTS[1]) < 1.0
+    assert result is not None and sphere.angular_error_deg(result.vector, TILTS[1]) < 1.0
     assert "kept as found" in result.reason
 
 
@@ -457,16 +465,16 @@ def test_refinement_is_shown_to_the_cnn():
     # a horizontal axis refined from a prior 12 degrees from it is replaced by the true one
     v = TILTS[3]
     image = tilted_room(3)
-    up_to_image = rc.align_rotation(v).T
+    up_to_image = sphere.align_rotation(v).T
     axis_lon = math.radians(wall_yaw(3) + 90.0)
-    horizontal_axis = up_to_image @ rc.lonlat_to_direction(axis_lon, 0.0)
-    v0 = up_to_image @ rc.lonlat_to_direction(axis_lon, math.radians(12.0))
+    horizontal_axis = up_to_image @ sphere.lonlat_to_direction(axis_lon, 0.0)
+    v0 = up_to_image @ sphere.lonlat_to_direction(axis_lon, math.radians(12.0))
     segments = detect_segments(image)
     near = refine_upright(None, v0, segments=segments)
-    assert near.refined and rc.angular_error_deg(near.vector, horizontal_axis) < 1.0
+    assert near.refined and sphere.angular_error_deg(near.vector, horizontal_axis) < 1.0
     model = shipped_vectorup()
     result = refine_estimate(image, v0, model, segments)
-    assert result.refined and rc.angular_error_deg(result.vector, v) < 0.5
+    assert result.refined and sphere.angular_error_deg(result.vector, v) < 0.5
     assert result.reason.startswith("room frame")
 
 
@@ -478,7 +486,7 @@ def test_the_lines_refine_the_exact_views_and_line_free_scenes_get_the_horizon_v
     assert not result.refinement.refined
     np.testing.assert_allclose(result.vector, model.estimate(small).vector, atol=1e-9)
     exact = model.estimate(small, exact_views=True).vector
-    assert rc.angular_error_deg(exact, result.vector) > 0.5  # the two view sets do differ
+    assert sphere.angular_error_deg(exact, result.vector) > 0.5  # the two view sets do differ
     room = tilted_room(0)
     result = estimate_upright(room, model)
     assert result.refinement.refined

@@ -14,10 +14,10 @@ import httpx
 import numpy as np
 import pytest
 
-from service import imageio
-from service import rotation as rc
-from service.client import ApiClientError, UprightClient
-from service.settings import Settings
+from service.api.client import ApiClientError, UprightClient
+from service.api.settings import Settings
+from service.geometry import resample, sphere
+from service.io import codecs
 from service.synthetic import generate
 from tests.conftest import MODELS, running_server
 
@@ -34,7 +34,7 @@ def room() -> np.ndarray:
 
 
 def tilted_jpeg(room: np.ndarray, v: np.ndarray) -> bytes:
-    return imageio.encode_image(rc.rotate(room, rc.align_rotation(v).T), ".jpg")
+    return codecs.encode_image(resample.rotate(room, sphere.align_rotation(v).T), ".jpg")
 
 
 def png_header_only(width: int, height: int) -> bytes:
@@ -48,18 +48,18 @@ def png_header_only(width: int, height: int) -> bytes:
 
 @pytest.mark.parametrize("pitch_roll", [(0.0, 0.0), (30.0, -20.0), (-45.0, 120.0)])
 def test_upright_recovers_a_known_tilt(client, room, pitch_roll):
-    v = rc.pitch_roll_to_vector(*pitch_roll)
+    v = sphere.pitch_roll_to_vector(*pitch_roll)
     result = client.upright(tilted_jpeg(room, v))
-    assert rc.angular_error_deg(np.array(result.upright), v) < 10
+    assert sphere.angular_error_deg(np.array(result.upright), v) < 10
     # a Manhattan room: the vanishing points sharpen the CNN's estimate below a degree
     assert result.refined and result.inliers >= 20 and result.refine_reason.startswith("refined")
-    assert rc.angular_error_deg(np.array(result.upright), v) < 1.0
+    assert sphere.angular_error_deg(np.array(result.upright), v) < 1.0
     coarse = client.upright(tilted_jpeg(room, v), refine=False)
     assert not coarse.refined and coarse.inliers == 0 and coarse.refine_reason is None
     assert np.linalg.norm(result.upright) == pytest.approx(1.0, abs=1e-6)
     q = np.array(result.rotation)
     np.testing.assert_allclose(q @ np.array(result.upright), [0, 0, 1], atol=1e-6)
-    assert result.tilt_deg == pytest.approx(rc.tilt_deg(result.upright), abs=1e-6)
+    assert result.tilt_deg == pytest.approx(sphere.tilt_deg(result.upright), abs=1e-6)
     assert result.model == "vectorup-int8" and result.input.format == "jpeg"
     assert (result.input.width, result.input.height) == (1024, 512)
 
@@ -67,37 +67,39 @@ def test_upright_recovers_a_known_tilt(client, room, pitch_roll):
 def test_a_panorama_without_lines_keeps_the_model_vector_and_says_why(client):
     clouds = cv2.GaussianBlur(np.random.default_rng(5).normal(128, 60, (512, 1024)), (0, 0), 6)
     image = np.repeat(np.clip(clouds, 0, 255).astype(np.uint8)[..., None], 3, axis=2)
-    result = client.upright(imageio.encode_image(image, ".png"))
+    result = client.upright(codecs.encode_image(image, ".png"))
     assert not result.refined and result.inliers == 0
     assert "line segments" in result.refine_reason
 
 
 def test_aligned_image_output(client, room):
-    v = rc.pitch_roll_to_vector(25.0, 10.0)
+    v = sphere.pitch_roll_to_vector(25.0, 10.0)
     png = client.aligned_image(tilted_jpeg(room, v), image_format="png")
-    aligned = imageio.decode_image(png)
+    aligned = codecs.decode_image(png)
     assert aligned.shape == (512, 1024, 3)
     # the aligned image is close to the upright original, far closer than the tilted input
-    tilted = imageio.decode_image(tilted_jpeg(room, v))
+    tilted = codecs.decode_image(tilted_jpeg(room, v))
     err_aligned = np.abs(aligned.astype(float) - room).mean()
     assert err_aligned < 0.6 * np.abs(tilted.astype(float) - room).mean()
 
 
 def test_anglesup_and_no_augmentation(client, room):
-    plain = client.upright(tilted_jpeg(room, rc.UP), model="anglesup", augment=False, refine=False)
+    plain = client.upright(
+        tilted_jpeg(room, sphere.UP), model="anglesup", augment=False, refine=False
+    )
     assert plain.model == "anglesup" and plain.confidence is None and not plain.refined
-    lines = client.upright(tilted_jpeg(room, rc.UP), model="anglesup", augment=False)
+    lines = client.upright(tilted_jpeg(room, sphere.UP), model="anglesup", augment=False)
     assert lines.refined == (lines.confidence is not None)
 
 
 @pytest.mark.parametrize(
     "encode",
     [
-        lambda img: imageio.encode_image(img, ".png"),
-        lambda img: imageio.encode_image(img, ".webp"),
-        lambda img: imageio.encode_image(img, ".tif"),
-        lambda img: imageio.encode_image((img.astype(np.uint16) * 257), ".png"),
-        lambda img: imageio.encode_image(img.mean(axis=2).astype(np.uint8), ".png"),
+        lambda img: codecs.encode_image(img, ".png"),
+        lambda img: codecs.encode_image(img, ".webp"),
+        lambda img: codecs.encode_image(img, ".tif"),
+        lambda img: codecs.encode_image((img.astype(np.uint16) * 257), ".png"),
+        lambda img: codecs.encode_image(img.mean(axis=2).astype(np.uint8), ".png"),
     ],
     ids=["png", "webp", "tiff", "png16", "grey"],
 )
@@ -109,10 +111,10 @@ def test_formats_and_bit_depths_accepted(client, room, encode):
 
 def test_alpha_dropped_and_one_pixel_slack_are_reported(client, room):
     rgba = np.dstack([room[::4, ::4], np.full(room[::4, ::4].shape[:2], 200, np.uint8)])
-    result = client.upright(imageio.encode_image(rgba, ".png"))
+    result = client.upright(codecs.encode_image(rgba, ".png"))
     assert "alpha channel dropped" in result.input.notes
     off_by_one = np.ascontiguousarray(room[:, :-1])  # 1023 x 512
-    result = client.upright(imageio.encode_image(off_by_one, ".png"))
+    result = client.upright(codecs.encode_image(off_by_one, ".png"))
     assert result.input.width == 1023
     assert any("resized from 1023x512" in note for note in result.input.notes)
 
@@ -137,17 +139,17 @@ def test_bad_inputs_get_clear_errors(client, payload, status, code):
 
 def test_not_equirectangular_and_oversized_upload(client, room):
     with pytest.raises(ApiClientError) as info:
-        client.upright(imageio.encode_image(room[:, :700], ".png"))
+        client.upright(codecs.encode_image(room[:, :700], ".png"))
     assert (info.value.status, info.value.code) == (422, "not_equirectangular")
     noise = np.random.default_rng(0).integers(0, 256, (1500, 3000, 3), dtype=np.uint8)
     with pytest.raises(ApiClientError) as info:  # ~13 MB PNG over the 8 MB test limit
-        client.upright(imageio.encode_image(noise, ".png"))
+        client.upright(codecs.encode_image(noise, ".png"))
     assert (info.value.status, info.value.code) == (413, "upload_too_large")
 
 
 def test_invalid_options_and_missing_field(client, server_url, room):
     with pytest.raises(ApiClientError) as info:
-        client.upright(tilted_jpeg(room, rc.UP), model="densenet")
+        client.upright(tilted_jpeg(room, sphere.UP), model="densenet")
     assert info.value.status == 422 and info.value.code == "invalid_request"
     response = httpx.post(f"{server_url}/upright", data={"nothing": "here"})
     assert response.status_code == 422 and response.json()["error"]["code"] == "invalid_request"
@@ -156,7 +158,7 @@ def test_invalid_options_and_missing_field(client, server_url, room):
 def test_server_survives_and_reports(client, room):
     """After bad inputs the same server still answers, and counts what it did."""
     bad = {
-        413: imageio.encode_image(
+        413: codecs.encode_image(
             np.random.default_rng(1).integers(0, 256, (1500, 3000, 3), dtype=np.uint8), ".png"
         ),
         415: b"definitely not an image",
@@ -168,7 +170,7 @@ def test_server_survives_and_reports(client, room):
         assert info.value.status == status
     assert client.get("/healthz").json() == {"status": "ok"}
     assert client.get("/readyz").json() == {"status": "ready"}
-    assert client.upright(tilted_jpeg(room, rc.UP)).tilt_deg < 10
+    assert client.upright(tilted_jpeg(room, sphere.UP)).tilt_deg < 10
     metrics = client.get("/metrics").text
     for status in (200, 413, 415, 422):  # error answers are counted with their status too
         assert f'upright360_requests_total{{path="/upright",status="{status}"}}' in metrics
@@ -183,7 +185,7 @@ def test_server_survives_and_reports(client, room):
 
 @pytest.mark.slow
 def test_full_queue_answers_503_with_retry_after(room):
-    body = tilted_jpeg(room, rc.UP)
+    body = tilted_jpeg(room, sphere.UP)
     env = {"UPRIGHT360_INFERENCE_WORKERS": "1", "UPRIGHT360_MAX_QUEUE": "0"}
     with running_server(env) as url:
 
@@ -223,26 +225,26 @@ def test_missing_model_stops_startup_naming_the_file(tmp_path):
 
 
 def test_pipeline_json_depth_is_a_decodable_exr_of_the_input_size(client, room):
-    v = rc.pitch_roll_to_vector(35.0, 20.0)
+    v = sphere.pitch_roll_to_vector(35.0, 20.0)
     result = client.pipeline(tilted_jpeg(room, v), image_format="png")
     assert result.applied and result.derotated and result.threshold_deg == 14.0
-    depth = imageio.decode_depth_exr(base64.b64decode(result.depth.data))
+    depth = codecs.decode_depth_exr(base64.b64decode(result.depth.data))
     assert depth.shape == (512, 1024) and depth.dtype == np.float32
     assert (result.depth.width, result.depth.height) == (1024, 512)
     assert np.isfinite(depth).all() and (depth > 0).mean() > 0.95
-    aligned = imageio.decode_image(base64.b64decode(result.aligned_image.data))
+    aligned = codecs.decode_image(base64.b64decode(result.aligned_image.data))
     assert aligned.shape == (512, 1024, 3) and result.aligned_image.media_type == "image/png"
     assert set(result.timings_ms) >= {"decode", "upright", "align", "depth", "derotate"}
 
 
 def test_pipeline_with_a_callers_vector_and_kept_alignment(client, room):
-    v = rc.pitch_roll_to_vector(40.0, 0.0)
+    v = sphere.pitch_roll_to_vector(40.0, 0.0)
     result = client.pipeline(tilted_jpeg(room, v), upright=v, derotate=False)
     assert result.model == "caller" and result.confidence is None
     assert not result.refined and result.refine_reason is None
     np.testing.assert_allclose(result.upright, v, atol=1e-9)
     assert result.applied and not result.derotated
-    upright_small = client.pipeline(tilted_jpeg(room, rc.UP), upright=[0.05, 0.0, 1.0])
+    upright_small = client.pipeline(tilted_jpeg(room, sphere.UP), upright=[0.05, 0.0, 1.0])
     assert not upright_small.applied  # 2.9 degrees < psi = 14
     with pytest.raises(ApiClientError) as info:
         client.pipeline(tilted_jpeg(room, v), upright="1,2")
@@ -250,7 +252,7 @@ def test_pipeline_with_a_callers_vector_and_kept_alignment(client, room):
 
 
 def test_pipeline_multipart_answer(server_url, room):
-    body = tilted_jpeg(room, rc.pitch_roll_to_vector(30.0, 30.0))
+    body = tilted_jpeg(room, sphere.pitch_roll_to_vector(30.0, 30.0))
     response = httpx.post(
         f"{server_url}/pipeline",
         params={"output": "multipart"},
@@ -271,30 +273,30 @@ def test_pipeline_multipart_answer(server_url, room):
     ]
     meta = json.loads(heads[0][1].rstrip(b"\r\n"))
     assert meta["depth"]["data"] == "" and meta["applied"]
-    depth = imageio.decode_depth_exr(heads[2][1][:-2])
+    depth = codecs.decode_depth_exr(heads[2][1][:-2])
     assert depth.shape == (512, 1024)
 
 
 @pytest.mark.parametrize(
     "fmt, decode",
     [
-        ("exr", imageio.decode_depth_exr),
-        ("png16", imageio.decode_depth_png16),
+        ("exr", codecs.decode_depth_exr),
+        ("png16", codecs.decode_depth_png16),
         ("npy", lambda data: np.load(io.BytesIO(data))),
     ],
 )
 def test_depth_endpoint_formats(client, room, fmt, decode):
-    depth = decode(client.depth(imageio.encode_image(room, ".jpg"), depth_format=fmt))
+    depth = decode(client.depth(codecs.encode_image(room, ".jpg"), depth_format=fmt))
     assert depth.shape == (512, 1024) and depth.dtype == np.float32
     assert (depth > 0).mean() > 0.95
 
 
 def test_depth_exr_answer_is_the_exact_depth_at_the_documented_precision(client, room):
-    body = imageio.encode_image(room, ".jpg")
+    body = codecs.encode_image(room, ".jpg")
     exact = np.load(io.BytesIO(client.depth(body, depth_format="npy")))
-    exr = imageio.decode_depth_exr(client.depth(body, depth_format="exr"))
+    exr = codecs.decode_depth_exr(client.depth(body, depth_format="exr"))
     bits = Settings().exr_mantissa_bits
     valid = exact > 0
     relative = np.abs(exr[valid].astype(np.float64) - exact[valid]) / exact[valid]
     assert relative.max() <= 2.0 ** -(bits + 1)
-    assert np.array_equal(exr, imageio.round_mantissa(exact, bits))
+    assert np.array_equal(exr, codecs.round_mantissa(exact, bits))

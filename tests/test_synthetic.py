@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from service import imageio
-from service import rotation as rc
-from service.cli import main
+from service.cli.main import main
+from service.geometry import resample, sphere
+from service.io import codecs
 from service.synthetic import generate, raycast, tilt
 from service.synthetic.scene import Prism, Scene, Sphere
 
@@ -29,7 +29,7 @@ def box_room(prisms=(), spheres=(), room=ROOM, camera=CAMERA) -> Scene:
 
 def depth_towards(scene: Scene, direction) -> float:
     """Depth of the single ray along ``direction`` (need not be unit length)."""
-    lon, lat = rc.direction_to_lonlat(np.asarray(direction, float))
+    lon, lat = sphere.direction_to_lonlat(np.asarray(direction, float))
     return float(raycast.cast_grid(scene, np.array([lon]), np.array([lat])).depth[0, 0])
 
 
@@ -62,7 +62,7 @@ def test_box_room_depth_is_the_closed_form_distance(direction, expected):
 
 def test_box_room_whole_panorama_matches_slab_distances():
     hits = raycast.cast(box_room(), 64)
-    d = rc.equirect_directions(64, 128)
+    d = sphere.equirect_directions(64, 128)
     expected = slab_distance(np.array(CAMERA), d, (0, 0, 0), (4, 3, CEILING))
     assert hits.depth.dtype == np.float32
     assert np.abs(hits.depth - expected).max() < 1e-4
@@ -74,7 +74,7 @@ def test_ray_directions_are_the_rotation_cores():
     hits = raycast.cast(box_room(), 16)
     dx, dy, dz = hits.directions()
     got = np.stack(np.broadcast_arrays(dx, dy, dz), axis=-1)
-    assert np.abs(got - rc.equirect_directions(16, 32)).max() < 1e-6
+    assert np.abs(got - sphere.equirect_directions(16, 32)).max() < 1e-6
 
 
 def test_known_box_cylinder_and_sphere():
@@ -155,14 +155,14 @@ def test_floor_below_the_horizon_and_ceiling_above():
 def test_up_vector_and_tilt_through_the_rotation_core():
     upright = generate(2, 48)
     assert np.array_equal(upright.up, [0.0, 0.0, 1.0])
-    v = rc.pitch_roll_to_vector(25.0, -15.0)
+    v = sphere.pitch_roll_to_vector(25.0, -15.0)
     tilted = tilt(upright, v)
-    q = rc.align_rotation(v)
+    q = sphere.align_rotation(v)
     assert np.allclose(tilted.up, v)
-    assert np.array_equal(tilted.rgb, rc.rotate(upright.rgb, q.T))
-    assert np.array_equal(tilted.depth, rc.rotate_depth(upright.depth, q.T))
+    assert np.array_equal(tilted.rgb, resample.rotate(upright.rgb, q.T))
+    assert np.array_equal(tilted.depth, resample.rotate_depth(upright.depth, q.T))
     # physically: the tilted pixel in direction d sees the scene along Q(v) d
-    d = rc.equirect_directions(48, 96)
+    d = sphere.equirect_directions(48, 96)
     rng = np.random.default_rng(0)
     errors = []
     for r, u in zip(rng.integers(4, 44, 40), rng.integers(0, 96, 40), strict=True):
@@ -179,8 +179,8 @@ def test_cli_writes_png_exr_json_per_scene(tmp_path, capsys):
     out = tmp_path / "synth"
     assert main(["synth", "--out", str(out), "--count", "2", "--seed", "5", "--size", "64x32"]) == 0
     for i, seed in enumerate((5, 6)):
-        rgb = imageio.read_image(out / f"{i:05d}.png")
-        depth = imageio.read_depth_exr(out / f"{i:05d}.exr")
+        rgb = codecs.read_image(out / f"{i:05d}.png")
+        depth = codecs.read_depth_exr(out / f"{i:05d}.exr")
         meta = json.loads((out / f"{i:05d}.json").read_text())
         assert rgb.shape == (32, 64, 3) and depth.shape == (32, 64)
         assert meta["seed"] == seed and meta["up"] == [0.0, 0.0, 1.0]

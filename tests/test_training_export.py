@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from service import preprocess, rotation
-from service.manifest import load_manifest
-from service.upright import UprightEstimator
+from service.geometry import sphere
+from service.inference import preprocess
+from service.inference.manifest import load_manifest
+from service.inference.upright import UprightEstimator
 from training.export import export_upright
 from training.upright_model import UprightNet
 
@@ -26,11 +27,11 @@ def test_onnx_runtime_agrees_with_torch(tmp_path, kind):
     with torch.no_grad():
         expected = model(torch.from_numpy(preprocess.normalise(images))).numpy()
     if kind == "angles":
-        from service.upright import polar_azimuth_to_vector
+        from service.inference.upright import polar_azimuth_to_vector
 
         expected = polar_azimuth_to_vector(expected.astype(np.float64))
     got = estimator.predict(images)  # also checks the dynamic batch (3)
-    errors = rotation.angular_error_deg(
+    errors = sphere.angular_error_deg(
         got, expected / np.linalg.norm(expected, axis=1, keepdims=True)
     )
     assert np.max(errors) < 1e-3
@@ -68,7 +69,7 @@ def test_spherical_head_turns_with_a_yaw_of_its_features():
     with torch.no_grad():
         out = head(features)[0].numpy()
         shifted = head(torch.roll(features, 2, dims=3))[0].numpy()
-    np.testing.assert_allclose(shifted, rotation.column_shift_rotation(2, 12) @ out, atol=1e-5)
+    np.testing.assert_allclose(shifted, sphere.column_shift_rotation(2, 12) @ out, atol=1e-5)
     # the weights see direction: the same features in other rows give another vector
     with torch.no_grad():
         flipped = head(torch.flip(features, dims=[2]))[0].numpy()

@@ -1,7 +1,7 @@
 """Training augmentations for the upright models (paper, section III-A).
 
 Exact and free: a random column shift (a yaw rotation) and a left-right mirror, with the label
-moved by the same transform (``rotation.column_shift_rotation``, ``rotation.MIRROR``).
+moved by the same transform (``sphere.column_shift_rotation``, ``sphere.MIRROR``).
 Photometric: box blur 3/5/7 with p = 0.3, Gaussian noise of variance 10-50 (0-255 scale) with
 p = 0.4, and colour jitter (brightness, contrast, saturation, gamma).
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from service import rotation
+from service.geometry import sphere
 
 
 def shift_and_mirror(
@@ -23,10 +23,10 @@ def shift_and_mirror(
     width = image.shape[1]
     shift = int(rng.integers(width)) if steps <= 0 else int(rng.integers(steps)) * width // steps
     image = np.roll(image, shift, axis=1)
-    v = rotation.column_shift_rotation(shift, width) @ v
+    v = sphere.column_shift_rotation(shift, width) @ v
     if rng.random() < 0.5:
         image = image[:, ::-1]
-        v = rotation.MIRROR @ v
+        v = sphere.MIRROR @ v
     return np.ascontiguousarray(image), v
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from service.upright import DEFAULT_UPRIGHT_MODEL
+from service.inference.manifest import DEFAULT_UPRIGHT_MODEL
 
 
 def _size(text: str) -> tuple[int, int]:

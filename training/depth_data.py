@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from service.progress import progress
+from service.cli.progress import progress
 from service.synthetic import generate
 
 

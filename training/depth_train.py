@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from service import preprocess
-from service.depth_metrics import depth_metrics
+from service.evaluation.depth_metrics import depth_metrics
+from service.inference import preprocess
 from training import augment
 from training.depth_data import build_depth_cache, depth_batches
 from training.depth_model import DepthNet, gradient_loss, scale_invariant_loss

@@ -7,8 +7,8 @@ from typing import Any
 
 import torch
 
-from service.manifest import write_manifest
-from service.preprocess import IMAGENET_MEAN, IMAGENET_STD
+from service.inference.manifest import write_manifest
+from service.inference.preprocess import IMAGENET_MEAN, IMAGENET_STD
 
 
 def export_onnx(model: torch.nn.Module, path: Path, hw: tuple[int, int], output: str) -> None:

@@ -31,10 +31,10 @@ from onnxruntime.quantization import (
     quantize_static,
 )
 
-from service import poses, preprocess
-from service.datasets import real_panoramas, split_real
-from service.manifest import load_manifest, write_manifest
-from service.upright import DEFAULT_MODELS_DIR
+from service.evaluation import poses
+from service.evaluation.datasets import real_panoramas, split_real
+from service.inference import preprocess
+from service.inference.manifest import DEFAULT_MODELS_DIR, load_manifest, write_manifest
 from training.upright_data import build_pose_cache, real_sources, synthetic_sources
 
 CALIBRATION_SEED = 777  # a lattice of its own, not the training or evaluation poses

@@ -27,9 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from service import conditions, poses, preprocess
-from service.datasets import RealPanorama
-from service.progress import progress
+from service.cli.progress import progress
+from service.evaluation import conditions, poses
+from service.evaluation.datasets import RealPanorama
+from service.io import pixels
 from service.synthetic import generate
 
 SourceLoader = Callable[[], np.ndarray]
@@ -129,7 +130,7 @@ def build_bank(
         path, mode="w+", dtype=np.uint8, shape=(len(sources), height, 2 * height, 3)
     )
     for index, (_, load) in enumerate(progress(sources, label=label)):
-        bank[index] = preprocess.resize_for_model(load(), (height, 2 * height))
+        bank[index] = pixels.resize_image(load(), (height, 2 * height))
     bank.flush()
     done.write_text(json.dumps([name for name, _ in sources]))
     return np.load(path, mmap_mode="r")

@@ -11,7 +11,7 @@ the spherical head's vector V projected on the axes, V . a for a in ``AXES`` ord
 VectorUp's regression layer can read the feature map in two ways:
 - ``gap``: global average pooling + a linear layer with three outputs (the paper's head);
 - ``sphere``: a 1x1 convolution gives, at every feature cell, three numbers in that cell's
-  local frame (east, north, outward direction, from ``rotation.equirect_directions``), and the
+  local frame (east, north, outward direction, from ``sphere.equirect_directions``), and the
   head sums them over the sphere weighted by the cells' solid angle. It is still one linear
   layer with three outputs, but it knows where each cell looks: shifting the features by whole
   cells turns its output about z exactly as the same yaw turns the true up vector.
@@ -26,15 +26,15 @@ import numpy as np
 import torch
 from torch import nn
 
-from service import rotation
+from service.geometry import sphere
 from training.backbone import Lite0Encoder
 
 
 def cell_frames(feature_hw: tuple[int, int]) -> torch.Tensor:
     """(3, 3, h, w): for each cell of an h x w equirectangular feature grid, the unit vectors
     east, north and outward (rows of the 3x3), each weighted by the cell's cos(latitude)."""
-    d = rotation.equirect_directions(*feature_hw)
-    north = rotation.UP - d[..., 2:3] * d
+    d = sphere.equirect_directions(*feature_hw)
+    north = sphere.UP - d[..., 2:3] * d
     north /= np.linalg.norm(north, axis=-1, keepdims=True)
     east = np.cross(north, d)
     weight = np.sqrt(np.clip(1.0 - d[..., 2:3] ** 2, 0.0, None))

@@ -18,8 +18,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from service import datasets, poses, preprocess, rotation
-from service.upright import polar_azimuth_to_vector, vector_to_polar_azimuth
+from service.evaluation import datasets, poses
+from service.geometry import sphere
+from service.inference import preprocess
+from service.inference.upright import polar_azimuth_to_vector, vector_to_polar_azimuth
 from training import augment, upright_data
 from training.export import export_upright
 from training.loop import run_epochs
@@ -85,7 +87,7 @@ def validate(model: UprightNet, cache: upright_data.PoseCache, device: str) -> d
             "error_rate": float(np.mean(np.argmax(predicted, axis=1) != labels)),
             "nll": float(np.mean(-np.log(np.clip(chosen, 1e-12, None)))),
         }
-    errors = np.asarray(rotation.angular_error_deg(predicted, cache.vectors))
+    errors = np.asarray(sphere.angular_error_deg(predicted, cache.vectors))
     return {
         "mean_deg": float(errors.mean()),
         "median_deg": float(np.median(errors)),

@@ -17,8 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from service import imageio
-from service.rotation import UP, align_rotation, as_unit_vector, rotate, rotate_depth
+from service.geometry.resample import rotate, rotate_depth
+from service.geometry.sphere import UP, align_rotation, as_unit_vector
+from service.io import codecs
 from service.synthetic import raycast, shading
 from service.synthetic.scene import Scene, random_indoor, random_outdoor
 
@@ -91,8 +92,8 @@ def save(scene: SyntheticScene, out_dir: str | Path, name: str) -> list[Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"{name}.png", out / f"{name}.exr", out / f"{name}.json"]
-    imageio.write_image(paths[0], scene.rgb)
-    imageio.write_depth_exr(paths[1], scene.depth)
+    codecs.write_image(paths[0], scene.rgb)
+    codecs.write_depth_exr(paths[1], scene.depth)
     meta = {
         "seed": scene.params["seed"],
         "up": [float(c) for c in scene.up],

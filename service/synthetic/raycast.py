@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from service.rotation import direction_to_lonlat, latitudes, longitudes, lonlat_to_direction
+from service.geometry.sphere import direction_to_lonlat, latitudes, longitudes, lonlat_to_direction
 from service.synthetic.scene import Scene
 
 # surface groups

@@ -17,7 +17,7 @@ import math
 import cv2
 import numpy as np
 
-from service.rotation import direction_to_lonlat, lonlat_to_pixel
+from service.geometry.sphere import direction_to_lonlat, lonlat_to_pixel
 from service.synthetic import raycast
 from service.synthetic.raycast import Hits
 from service.synthetic.scene import Scene, Window

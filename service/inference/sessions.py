@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import onnxruntime as ort
 
-from service.manifest import ModelManifest
+from service.inference.manifest import ModelManifest
 
 
 def create_session(manifest: ModelManifest, threads: int = 0) -> ort.InferenceSession:

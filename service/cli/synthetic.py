@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from service.progress import progress
+from service.cli.progress import progress
 from service.synthetic import KINDS, generate, save
 
 

@@ -7,7 +7,7 @@ rotate the input so that the model's first, single-view estimate lies on the hor
 azimuths 45 degrees apart, each also turned by 90 degrees about that horizon direction (16
 views: the CNN is most accurate near the horizon, and each view is a genuinely different
 rotation); the *exact views* (the paper's) are 4 column shifts (exact yaw
-rotations) x 2 left-right mirrors, ``rotation.column_shift_rotation`` and ``rotation.MIRROR``.
+rotations) x 2 left-right mirrors, ``sphere.column_shift_rotation`` and ``sphere.MIRROR``.
 Vectors are unit length in the frame of CONVENTIONS.md; angles in degrees.
 """
 
@@ -19,13 +19,17 @@ from pathlib import Path
 
 import numpy as np
 
-from service import preprocess, rotation
-from service.manifest import ModelManifest, load_manifest
-from service.sessions import create_session, run_single_output
+from service.geometry import resample, sphere
+from service.inference import preprocess
+from service.inference.manifest import (
+    DEFAULT_MODELS_DIR,
+    DEFAULT_UPRIGHT_MODEL,
+    ModelManifest,
+    load_manifest,
+)
+from service.inference.sessions import create_session, run_single_output
+from service.io import pixels
 
-DEFAULT_MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
-# The VectorUp the service runs: the int8 copy of ``upright`` (faster on CPU, see its model card)
-DEFAULT_UPRIGHT_MODEL = "upright-int8"
 TTA_SHIFT_FRACTIONS = (0.0, 0.25, 0.5, 0.75)
 HORIZON_VIEW_AZIMUTHS_DEG = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
 HORIZON_VIEW_TURNS_DEG = (0.0, 90.0)  # turns of each horizon view about its horizon direction
@@ -58,10 +62,10 @@ def agreement_confidence(angle_deg: float) -> float:
 
 def vector_summary(v: np.ndarray) -> dict[str, float | list[float]]:
     """``upright`` [x, y, z], ``tilt_deg``, ``pitch_deg``, ``roll_deg`` of a unit up vector."""
-    pitch, roll = rotation.vector_to_pitch_roll(v)
+    pitch, roll = sphere.vector_to_pitch_roll(v)
     return {
         "upright": [float(x) for x in v],
-        "tilt_deg": rotation.tilt_deg(v),
+        "tilt_deg": sphere.tilt_deg(v),
         "pitch_deg": pitch,
         "roll_deg": roll,
     }
@@ -93,10 +97,10 @@ def shift_mirror_views(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     for fraction in TTA_SHIFT_FRACTIONS:
         shift = round(fraction * width)
         shifted = np.roll(image, shift, axis=1)
-        to_view = rotation.column_shift_rotation(shift, width)
+        to_view = sphere.column_shift_rotation(shift, width)
         for mirrored in (False, True):
             views.append(shifted[:, ::-1] if mirrored else shifted)
-            forward = rotation.MIRROR @ to_view if mirrored else to_view
+            forward = sphere.MIRROR @ to_view if mirrored else to_view
             back.append(np.linalg.inv(forward))
     return np.stack(views), np.stack(back)
 
@@ -109,14 +113,14 @@ def horizon_views(image: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndar
     Returns (views (n, H, W, 3), back (n, 3, 3)), azimuth-major (the turns of one azimuth
     are neighbours), with ``back[k] @ v_view = v_input``.
     """
-    to_up = rotation.align_rotation(v)
+    to_up = sphere.align_rotation(v)
     views, back = [], []
     for azimuth in HORIZON_VIEW_AZIMUTHS_DEG:
-        target = rotation.lonlat_to_direction(np.radians(azimuth), 0.0)
-        to_target = rotation.align_rotation(target).T @ to_up  # v -> target
+        target = sphere.lonlat_to_direction(np.radians(azimuth), 0.0)
+        to_target = sphere.align_rotation(target).T @ to_up  # v -> target
         for turn in HORIZON_VIEW_TURNS_DEG:
-            forward = rotation.axis_angle_matrix(target, np.radians(turn)) @ to_target
-            views.append(rotation.rotate(image, forward))
+            forward = sphere.axis_angle_matrix(target, np.radians(turn)) @ to_target
+            views.append(resample.rotate(image, forward))
             back.append(forward.T)
     return np.stack(views), np.stack(back)
 
@@ -132,12 +136,12 @@ def combine_views(vectors: np.ndarray) -> tuple[np.ndarray, float, bool]:
     anchor = vectors[int(np.argmax(majority))]
     flipped = bool(np.any(vectors @ anchor < 0))
     agree = vectors[vectors @ anchor >= 0]
-    estimate = rotation.as_unit_vector(agree.mean(axis=0))
+    estimate = sphere.as_unit_vector(agree.mean(axis=0))
     for _ in range(2):
-        angles = rotation.angular_error_deg(agree, estimate)
+        angles = sphere.angular_error_deg(agree, estimate)
         weights = 1.0 / (1.0 + (np.asarray(angles) / 2.0) ** 2)
-        estimate = rotation.as_unit_vector((agree * weights[:, None]).sum(axis=0))
-    spread = float(np.median(rotation.angular_error_deg(vectors, estimate)))
+        estimate = sphere.as_unit_vector((agree * weights[:, None]).sum(axis=0))
+    spread = float(np.median(sphere.angular_error_deg(vectors, estimate)))
     return estimate, spread, flipped
 
 
@@ -169,7 +173,7 @@ class UprightEstimator:
 
     def model_input(self, image: np.ndarray) -> np.ndarray:
         """Any decoded panorama -> RGB uint8 at the model's input size (area downscale)."""
-        return preprocess.resize_for_model(preprocess.to_rgb8(image), self.input_hw)
+        return pixels.resize_image(pixels.to_rgb8(image), self.input_hw)
 
     def predict(self, inputs: np.ndarray) -> np.ndarray:
         """Unit vectors (N, 3) for (N, H, W, 3) uint8 inputs already at the model's size."""

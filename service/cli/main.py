@@ -6,26 +6,30 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from service import batch, eval_depth, eval_upright, imageio, rotation
-from service.synthetic import cli as synth_cli
+from service.cli import batch
+from service.cli import synthetic as synth_cli
+from service.evaluation import depth as eval_depth
+from service.evaluation import upright as eval_upright
+from service.geometry import resample, sphere
+from service.io import codecs
 from training import commands as training_commands
 
 
 def _rotate(args: argparse.Namespace) -> int:
-    image = imageio.read_image(args.input)
+    image = codecs.read_image(args.input)
     if args.pitch_roll is not None:
-        v = rotation.pitch_roll_to_vector(*args.pitch_roll)
+        v = sphere.pitch_roll_to_vector(*args.pitch_roll)
     else:
-        v = rotation.as_unit_vector(args.align if args.align is not None else args.tilt)
-    q = rotation.align_rotation(v)
+        v = sphere.as_unit_vector(args.align if args.align is not None else args.tilt)
+    q = sphere.align_rotation(v)
     # aligning an image with up vector v is rotate(I, Q(v)); tilting an upright one so that
     # its up vector becomes v is I_v(d) = I(Q(v) d) = rotate(I, Q(v)^T).
     matrix = q if args.align is not None else q.T
     out_hw = (args.height, 2 * args.height) if args.height else None
-    imageio.write_image(
-        args.output, rotation.rotate(image, matrix, out_hw, interpolation=args.interpolation)
+    codecs.write_image(
+        args.output, resample.rotate(image, matrix, out_hw, interpolation=args.interpolation)
     )
-    print(f"wrote {args.output} (tilt {rotation.tilt_deg(v):.2f} deg)")
+    print(f"wrote {args.output} (tilt {sphere.tilt_deg(v):.2f} deg)")
     return 0
 
 
@@ -70,7 +74,7 @@ def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     uvicorn.run(
-        "service.app:create_app",
+        "service.api.app:create_app",
         factory=True,
         host=args.host,
         port=args.port,

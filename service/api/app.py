@@ -18,14 +18,11 @@ from fastapi import FastAPI, File, Query, Request, UploadFile
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, PlainTextResponse, Response
 
-from service import __version__, errors, imageio, rotation
-from service.decode import DecodedImage, check_size, decode_upload
-from service.depth import DepthEstimator
-from service.metrics import Metrics, RequestMetricsMiddleware
-from service.pipeline import UprightResult, estimate_upright, run_pipeline
-from service.pool import InferencePool
-from service.refine import refinement_fields
-from service.schemas import (
+from service import __version__
+from service.api import errors
+from service.api.metrics import Metrics, RequestMetricsMiddleware
+from service.api.pool import InferencePool
+from service.api.schemas import (
     EncodedImage,
     ErrorResponse,
     HealthResponse,
@@ -35,8 +32,15 @@ from service.schemas import (
     PipelineResponse,
     UprightResponse,
 )
-from service.settings import Settings
-from service.upright import UprightEstimator, vector_summary
+from service.api.settings import Settings
+from service.geometry import resample, sphere
+from service.geometry.vanishing import refinement_fields
+from service.inference.depth import DepthEstimator
+from service.inference.upright import UprightEstimator, vector_summary
+from service.io import codecs
+from service.io.decode import DecodedImage, check_size, decode_upload
+from service.pipeline.depth import run_pipeline
+from service.pipeline.upright import UprightResult, estimate_upright
 
 ERROR_RESPONSES = {
     status: {"model": ErrorResponse, "description": text}
@@ -79,8 +83,8 @@ def load_resources(settings: Settings) -> Resources:
         )
     except ValueError as exc:
         raise RuntimeError(f"upright360 cannot start: {exc}") from exc
-    imageio.set_exr_zip_level(settings.exr_zip_level)
-    rotation.set_image_threads(settings.image_threads)
+    codecs.set_exr_zip_level(settings.exr_zip_level)
+    resample.set_image_threads(settings.image_threads)
     warm = np.zeros((64, 128, 3), np.uint8)
     for estimator in estimators.values():
         estimator.estimate(warm)
@@ -116,7 +120,7 @@ def upright_fields(
     estimate = result.estimate if result else None
     return {
         **vector_summary(v),
-        "rotation": rotation.align_rotation(v).tolist(),
+        "rotation": sphere.align_rotation(v).tolist(),
         "confidence": result.confidence if result else None,
         "spread_deg": estimate.spread_deg if estimate else None,
         "flipped_suspect": estimate.flipped_suspect if estimate else False,
@@ -134,7 +138,7 @@ def parse_vector(text: str | None) -> np.ndarray | None:
     if text is None:
         return None
     try:
-        return rotation.as_unit_vector([float(x) for x in text.split(",")])
+        return sphere.as_unit_vector([float(x) for x in text.split(",")])
     except ValueError as exc:
         raise errors.ApiError(422, "invalid_upright", f"upright must be 'x,y,z': {exc}") from exc
 
@@ -159,10 +163,10 @@ def multipart_body(parts: list[tuple[str, bytes]]) -> tuple[bytes, str]:
 
 def _encode_depth(depth: np.ndarray, depth_format: str, mantissa_bits: int) -> tuple[bytes, str]:
     if depth_format == "png16":
-        return imageio.encode_depth_png16(depth), "image/png"
+        return codecs.encode_depth_png16(depth), "image/png"
     if depth_format == "npy":
-        return imageio.encode_depth_npy(depth), "application/x-npy"
-    return imageio.encode_depth_exr(depth, mantissa_bits), EXR_MEDIA_TYPE
+        return codecs.encode_depth_npy(depth), "application/x-npy"
+    return codecs.encode_depth_exr(depth, mantissa_bits), EXR_MEDIA_TYPE
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -259,8 +263,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             body = UprightResponse(**upright_fields(decoded, result.vector, result, timings))
             if output == "json":
                 return JSONResponse(body.model_dump())
-            aligned = rotation.rotate(decoded.image, rotation.align_rotation(result.vector))
-            encoded = imageio.encode_image(aligned, EXTENSIONS[image_format])
+            aligned = resample.rotate(decoded.image, sphere.align_rotation(result.vector))
+            encoded = codecs.encode_image(aligned, EXTENSIONS[image_format])
             return Response(
                 encoded,
                 media_type=MEDIA_TYPES[image_format],
@@ -361,8 +365,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 )
             resources.metrics.record_inference("depth", result.timings_ms["depth"] / 1000)
             timings = {"decode": decode_ms, **result.timings_ms}
-            aligned = imageio.encode_image(result.aligned_image, EXTENSIONS[image_format])
-            exr = imageio.encode_depth_exr(result.depth, resources.settings.exr_mantissa_bits)
+            aligned = codecs.encode_image(result.aligned_image, EXTENSIONS[image_format])
+            exr = codecs.encode_depth_exr(result.depth, resources.settings.exr_mantissa_bits)
             inline = output == "json"
             body = PipelineResponse(
                 **upright_fields(decoded, result.vector, result.upright, timings),

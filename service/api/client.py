@@ -14,7 +14,7 @@ from typing import Any
 
 import httpx
 
-from service.schemas import PipelineResponse, UprightResponse
+from service.api.schemas import PipelineResponse, UprightResponse
 
 ImageInput = str | Path | bytes
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import json
 
-from service.app import create_app
-from service.settings import Settings
+from service.api.app import create_app
+from service.api.settings import Settings
 
 
 def schema() -> dict:

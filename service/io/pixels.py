@@ -1,19 +1,13 @@
-"""The one preprocessing path shared by training and inference.
+"""Pixel formats: any decoded image to RGB uint8, and resizing (area when shrinking).
 
-Every model input goes: any decoded panorama -> ``to_rgb8`` (RGB uint8) -> ``resize_for_model``
-(area when shrinking) -> ``normalise`` (float32 NCHW, ``(x / 255 - mean) / std``).
-Training code imports these functions; it never writes its own.
+Channel order is RGB(A) everywhere in this project; 16-bit values scale by 255/65535 and float
+values are taken as 0..1.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import cv2
 import numpy as np
-
-IMAGENET_MEAN = (0.485, 0.456, 0.406)
-IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
 def to_rgb8(image: np.ndarray) -> np.ndarray:
@@ -40,7 +34,7 @@ def to_rgb8(image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(out)
 
 
-def resize_for_model(image: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
+def resize_image(image: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
     """Resize to (height, width): area interpolation when shrinking, bilinear when enlarging."""
     height, width = hw
     if image.shape[:2] == (height, width):
@@ -48,16 +42,3 @@ def resize_for_model(image: np.ndarray, hw: tuple[int, int]) -> np.ndarray:
     shrinking = image.shape[0] >= height and image.shape[1] >= width
     flag = cv2.INTER_AREA if shrinking else cv2.INTER_LINEAR
     return cv2.resize(image, (width, height), interpolation=flag)
-
-
-def normalise(
-    images: np.ndarray,
-    mean: Sequence[float] = IMAGENET_MEAN,
-    std: Sequence[float] = IMAGENET_STD,
-) -> np.ndarray:
-    """(N, H, W, 3) or (H, W, 3) uint8 RGB -> (N, 3, H, W) float32, (x / 255 - mean) / std."""
-    batch = images[None] if images.ndim == 3 else images
-    x = batch.astype(np.float32) * np.float32(1.0 / 255.0)
-    x -= np.asarray(mean, np.float32)
-    x /= np.asarray(std, np.float32)
-    return np.ascontiguousarray(x.transpose(0, 3, 1, 2))

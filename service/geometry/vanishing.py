@@ -56,8 +56,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from service import rotation as rc
-from service.preprocess import to_rgb8
+from service.geometry import perspective, resample, sphere
+from service.io.pixels import to_rgb8
 
 MAX_HEIGHT = 512  # panoramas are shrunk to at most 1024 x 512 before the views are sampled
 VIEW_SIZE = 216  # pixels, width = height of each view (1.9 pixels per degree at its centre)
@@ -159,9 +159,9 @@ def refinement_fields(refinement: Refinement | None) -> dict[str, bool | int | s
 def view_rotations() -> list[np.ndarray]:
     """Rotations (see ``rotation.perspective_pixel_to_direction``) of the default views: eight
     around the horizon every 45 degrees, one straight up and one straight down."""
-    views = [rc.yaw_matrix(k * math.pi / 4.0) for k in range(8)]
-    views.append(rc.axis_angle_matrix(np.array([0.0, 1.0, 0.0]), -math.pi / 2.0))  # up
-    views.append(rc.axis_angle_matrix(np.array([0.0, 1.0, 0.0]), math.pi / 2.0))  # down
+    views = [sphere.yaw_matrix(k * math.pi / 4.0) for k in range(8)]
+    views.append(sphere.axis_angle_matrix(np.array([0.0, 1.0, 0.0]), -math.pi / 2.0))  # up
+    views.append(sphere.axis_angle_matrix(np.array([0.0, 1.0, 0.0]), math.pi / 2.0))  # down
     return views
 
 
@@ -170,14 +170,14 @@ def _view_maps(in_hw: tuple[int, int], size: int, fov_deg: float) -> list[tuple]
     """Fixed-point ``cv2.remap`` maps of the default views for a panorama padded by 1 pixel."""
     maps = []
     for rotation in view_rotations():
-        map_u, map_v = rc.perspective_map(rotation, fov_deg, (size, size), in_hw, pad=1)
+        map_u, map_v = perspective.perspective_map(rotation, fov_deg, (size, size), in_hw, pad=1)
         maps.append(cv2.convertMaps(map_u, map_v, cv2.CV_16SC2))
     return maps
 
 
 def _grey(image: np.ndarray) -> np.ndarray:
     """uint8 grey panorama of at most ``MAX_HEIGHT`` rows (area interpolation when shrinking)."""
-    rc.check_equirect(image)
+    resample.check_equirect(image)
     grey = cv2.cvtColor(to_rgb8(image), cv2.COLOR_RGB2GRAY)
     if grey.shape[0] > MAX_HEIGHT:
         grey = cv2.resize(grey, (2 * MAX_HEIGHT, MAX_HEIGHT), interpolation=cv2.INTER_AREA)
@@ -214,7 +214,7 @@ def detect_segments(
     (every horizon direction is in two of them), so a segment may be reported twice.
     """
     grey = _grey(image)
-    padded = rc.pad_for_sampling(grey, 1)
+    padded = resample.pad_for_sampling(grey, 1)
     lsd = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD, 1.0)
     starts, ends = [np.zeros((0, 3))], [np.zeros((0, 3))]
     maps = _view_maps(grey.shape, int(view_size), float(fov_deg))
@@ -229,7 +229,7 @@ def detect_segments(
         lines = lines[keep]
         if len(lines) == 0:
             continue
-        directions = rc.perspective_pixel_to_direction(
+        directions = perspective.perspective_pixel_to_direction(
             lines[:, [0, 2]], lines[:, [1, 3]], rotation, fov_deg, view_size, view_size
         )
         starts.append(directions[:, 0])
@@ -310,7 +310,7 @@ def azimuth_sectors(
     """Per azimuth sector around ``v`` (``sectors`` equal sectors), the total weight of the
     directions ``midpoints`` (N, 3) that fall into it, shape (sectors,). Directions within 1
     degree of +-v have no azimuth and count nowhere."""
-    v = rc.as_unit_vector(v)
+    v = sphere.as_unit_vector(v)
     e1 = np.cross(v, [1.0, 0.0, 0.0] if abs(v[0]) < 0.9 else [0.0, 1.0, 0.0])
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(v, e1)
@@ -326,7 +326,7 @@ def distinct_lines(midpoints: np.ndarray, v: np.ndarray, bin_deg: float = LINE_B
     """How many distinct great circles through ``v`` hold the directions ``midpoints`` (N, 3):
     the occupied ``bin_deg`` bins of their azimuth about ``v`` modulo 180 degrees (a great
     circle through v has one azimuth, its two halves 180 degrees apart)."""
-    v = rc.as_unit_vector(v)
+    v = sphere.as_unit_vector(v)
     e1 = np.cross(v, [1.0, 0.0, 0.0] if abs(v[0]) < 0.9 else [0.0, 1.0, 0.0])
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(v, e1)
@@ -384,7 +384,7 @@ def refine_upright(
     ``segments`` may pass ``detect_segments(image)`` computed before (``image`` may then be
     None).
     """
-    v0 = rc.as_unit_vector(v0)
+    v0 = sphere.as_unit_vector(v0)
     if segments is None:
         if image is None:
             raise ValueError("refine_upright needs the image or its segments")
@@ -432,7 +432,7 @@ def refine_upright(
     long = weights >= math.radians(LONG_SEGMENT_DEG)
     share = float(np.count_nonzero(inlier & long) / max(1, np.count_nonzero(long)))
     lines = distinct_lines(mids[inlier], v)
-    correction = float(rc.angular_error_deg(v, v0))
+    correction = float(sphere.angular_error_deg(v, v0))
     evidence = {
         "inliers": count,
         "coverage": coverage,
@@ -495,7 +495,7 @@ def manhattan_axes(
     ``support``: the total angular length, degrees, of the segments whose great circles pass
     within 1 degree of one of the axes. None when no segment votes.
     """
-    n = segments.normals @ rc.align_rotation(rc.as_unit_vector(v)).T  # the aligned frame
+    n = segments.normals @ sphere.align_rotation(sphere.as_unit_vector(v)).T  # the aligned frame
     horizontal = np.hypot(n[:, 0], n[:, 1])
     keep = (np.abs(n[:, 2]) > math.sin(math.radians(5.0))) & (horizontal > 0.2)
     if not np.any(keep):
@@ -525,13 +525,15 @@ def room_axes(
     """The three axes of the room frame with vertical ``v``: [v, and its two horizontal
     vanishing directions (``manhattan_axes``)], unit vectors in the input's frame; None when
     no segment votes for a horizontal axis."""
-    v = rc.as_unit_vector(v)
+    v = sphere.as_unit_vector(v)
     axes = manhattan_axes(segments, v)
     if axes is None:
         return None
-    to_input = rc.align_rotation(v).T
+    to_input = sphere.align_rotation(v).T
     yaw = math.radians(axes[0])
-    return [v] + [to_input @ rc.lonlat_to_direction(yaw + turn, 0.0) for turn in (0.0, math.pi / 2)]
+    return [v] + [
+        to_input @ sphere.lonlat_to_direction(yaw + turn, 0.0) for turn in (0.0, math.pi / 2)
+    ]
 
 
 def manhattan_yaw(

@@ -19,10 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from service import preprocess, rotation
-from service.manifest import ModelManifest, load_manifest
-from service.sessions import create_session, run_single_output
-from service.upright import DEFAULT_MODELS_DIR
+from service.geometry import resample
+from service.inference import preprocess
+from service.inference.manifest import DEFAULT_MODELS_DIR, ModelManifest, load_manifest
+from service.inference.sessions import create_session, run_single_output
+from service.io import pixels
 
 OUTPUT_KINDS = ("depth", "inverse_depth", "disparity")
 
@@ -66,7 +67,7 @@ class DepthEstimator:
     def predict_model_size(self, image: np.ndarray) -> DepthPrediction:
         """Depth at the model's output size for one panorama."""
         spec = self.manifest.input
-        x = preprocess.resize_for_model(preprocess.to_rgb8(image), self.input_hw)
+        x = pixels.resize_image(pixels.to_rgb8(image), self.input_hw)
         start = time.perf_counter()
         raw = run_single_output(
             self.session, self.manifest, preprocess.normalise(x, spec.mean, spec.std)
@@ -96,5 +97,5 @@ def resample_depth(
     """out(d) = depth(R^T d) at ``out_hw``, depth-safe; the model's 2:1 output is made 2:1 first."""
     height, width = depth.shape
     if width != 2 * height:
-        depth = preprocess.resize_for_model(depth, (height, 2 * height))
-    return rotation.rotate_depth(np.ascontiguousarray(depth, np.float32), rotation_matrix, out_hw)
+        depth = pixels.resize_image(depth, (height, 2 * height))
+    return resample.rotate_depth(np.ascontiguousarray(depth, np.float32), rotation_matrix, out_hw)

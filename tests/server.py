@@ -32,7 +32,7 @@ def running_server(
     port = free_port()
     environment = {**os.environ, **(env or {})}
     process = subprocess.Popen(
-        [sys.executable, "-m", "service.cli", "serve", "--port", str(port)],
+        [sys.executable, "-m", "service.cli.main", "serve", "--port", str(port)],
         env=environment,
         cwd=ROOT,
         stdout=subprocess.PIPE,

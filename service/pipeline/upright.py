@@ -1,9 +1,8 @@
-"""The rotation-aware depth pipeline (paper Eq. 2): D = R^-1(f_d(R(I, f_u(I))), f_u(I)).
+"""f_u(I): the up vector of a panorama, the CNN's estimate sharpened by vanishing points.
 
-decode -> upright estimate (or the caller's vector) -> align -> depth -> de-rotate.
-With the hybrid rule, nothing is rotated when the tilt is below ``threshold_deg`` (psi).
-The input is rotated at its own resolution; the depth comes back at the input's resolution,
-de-rotated with the core's depth-safe resampling in a single resampling step.
+The policy that combines the CNN (``service.inference.upright``) with the line geometry
+(``service.geometry.vanishing``): where the lines search, which answer wins, when the CNN is
+asked to check a vertical, and the room frame search when the CNN is far off or upside down.
 """
 
 from __future__ import annotations
@@ -12,14 +11,12 @@ import dataclasses
 import math
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
-from functools import cached_property
+from dataclasses import dataclass
 
 import numpy as np
 
-from service import rotation
-from service.depth import DepthEstimator, resample_depth
-from service.refine import (
+from service.geometry import resample, sphere
+from service.geometry.vanishing import (
     MIN_MANHATTAN_DEG,
     LineSegments,
     Refinement,
@@ -27,7 +24,7 @@ from service.refine import (
     refine_upright,
     room_axes,
 )
-from service.upright import UprightEstimate, UprightEstimator, agreement_confidence
+from service.inference.upright import UprightEstimate, UprightEstimator, agreement_confidence
 
 _line_pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="upright360-lines")
 WIDE_GATE_DEG = 45.0  # the search radius of ``refine_estimate`` when the usual gate finds nothing
@@ -64,8 +61,8 @@ def combined_confidence(model: float | None, lines: float, correction_deg: float
 def seen_tilt_deg(model: UprightEstimator, model_input: np.ndarray, v: np.ndarray) -> float:
     """The tilt, degrees, that the CNN sees in the panorama aligned with ``v``: one view of
     ``model_input`` (the image at the model's input size) rotated by Q(v)."""
-    aligned = rotation.rotate(model_input, rotation.align_rotation(v))
-    return rotation.tilt_deg(model.estimate(aligned, augment=False).vector)
+    aligned = resample.rotate(model_input, sphere.align_rotation(v))
+    return sphere.tilt_deg(model.estimate(aligned, augment=False).vector)
 
 
 def frame_search(
@@ -104,7 +101,7 @@ def frame_search(
     return dataclasses.replace(
         polished,
         refined=True,
-        correction_deg=float(rotation.angular_error_deg(polished.vector, v0)),
+        correction_deg=float(sphere.angular_error_deg(polished.vector, v0)),
         reason=f"room frame: the CNN sees the image aligned with this axis {best_tilt:.0f} "
         f"degrees tilted, with the next axis {next_tilt:.0f} degrees"
         + ("" if polished.refined else " (kept as found: " + polished.reason + ")"),
@@ -171,7 +168,7 @@ def refine_estimate(
         )
     return dataclasses.replace(
         candidate,
-        vector=rotation.as_unit_vector(v0),
+        vector=sphere.as_unit_vector(v0),
         refined=False,
         reason=f"a vertical {candidate.correction_deg:.0f} degrees from the CNN's vector, but "
         f"the CNN sees the image aligned with it {seen:.0f} degrees from upright",
@@ -216,83 +213,3 @@ def estimate_upright(
         prior.confidence, refinement.confidence, refinement.correction_deg
     )
     return UprightResult(refinement.vector, prior, refinement, confidence, refine_ms)
-
-
-@dataclass
-class PipelineResult:
-    """Everything the pipeline computed.
-
-    ``vector``: up vector of the input (unit); ``applied``: whether the image was rotated;
-    ``aligned_image``: the gravity-aligned input (the input itself when not applied);
-    ``model_depth``: the depth model's output for it (metres, model size); ``aligned_depth``:
-    depth of the aligned image at the input's size; ``depth``: depth aligned with the input
-    (de-rotated), or the aligned depth when ``derotate`` is off.
-    """
-
-    vector: np.ndarray
-    tilt_deg: float
-    applied: bool
-    derotated: bool
-    upright: UprightResult | None
-    aligned_image: np.ndarray
-    model_depth: np.ndarray
-    depth: np.ndarray
-    timings_ms: dict[str, float] = field(default_factory=dict)
-
-    @cached_property
-    def aligned_depth(self) -> np.ndarray:
-        """Depth of the aligned image at the input's size (computed on first use)."""
-        if not self.derotated:
-            return self.depth
-        return resample_depth(self.model_depth, np.eye(3), self.depth.shape)
-
-
-def run_pipeline(
-    image: np.ndarray,
-    upright_model: UprightEstimator | None,
-    depth_model: DepthEstimator,
-    threshold_deg: float = 14.0,
-    derotate: bool = True,
-    upright: np.ndarray | None = None,
-    augment: bool = True,
-    refine: bool = True,
-) -> PipelineResult:
-    """Run the pipeline on an H x 2H panorama; ``upright`` (a caller's vector) skips f_u."""
-    timings: dict[str, float] = {}
-    result = None
-    if upright is None:
-        if upright_model is None:
-            raise ValueError("an upright model or a caller's upright vector is needed")
-        result = estimate_upright(image, upright_model, augment, refine)
-        v = result.vector
-        timings["upright"] = result.estimate.inference_ms
-        timings["refine"] = result.refine_ms
-    else:
-        v = rotation.as_unit_vector(upright)
-    tilt = rotation.tilt_deg(v)
-    applied = tilt >= threshold_deg
-    q = rotation.align_rotation(v) if applied else np.eye(3)
-
-    start = time.perf_counter()
-    aligned = rotation.rotate(image, q) if applied else image
-    timings["align"] = (time.perf_counter() - start) * 1000.0
-    prediction = depth_model.predict_model_size(aligned)
-    small = prediction.depth
-    timings["depth"] = prediction.inference_ms
-
-    start = time.perf_counter()
-    # D(d) = D_aligned(Q d) = rotate(D_aligned, Q^T): one depth-safe resampling from model size
-    derotated = applied and derotate
-    depth = resample_depth(small, q.T if derotated else np.eye(3), image.shape[:2])
-    timings["derotate"] = (time.perf_counter() - start) * 1000.0
-    return PipelineResult(
-        vector=v,
-        tilt_deg=tilt,
-        applied=applied,
-        derotated=derotated,
-        upright=result,
-        aligned_image=aligned,
-        model_depth=small,
-        depth=depth,
-        timings_ms=timings,
-    )

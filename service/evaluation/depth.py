@@ -18,14 +18,17 @@ from pathlib import Path
 
 import numpy as np
 
-from service import imageio, plots, poses, rotation
-from service.depth import DepthEstimator
-from service.depth_metrics import METRIC_NAMES, image_metrics
-from service.eval_upright import PITCH_EDGES, ROLL_EDGES, cell_medians
-from service.pipeline import run_pipeline
-from service.progress import progress
+from service.cli.progress import progress
+from service.evaluation import plots, poses
+from service.evaluation.depth_metrics import METRIC_NAMES, image_metrics
+from service.evaluation.upright import PITCH_EDGES, ROLL_EDGES, cell_medians
+from service.geometry import resample, sphere
+from service.inference.depth import DepthEstimator
+from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
+from service.inference.upright import UprightEstimator
+from service.io import codecs
+from service.pipeline.depth import run_pipeline
 from service.synthetic import generate
-from service.upright import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL, UprightEstimator
 
 ROWS = (
     ("depth model", "rotated", None, None),
@@ -48,7 +51,7 @@ def rgbd_samples(args: argparse.Namespace) -> Iterator[tuple[str, np.ndarray, np
                 (p for p in (exr.with_suffix(s) for s in (".png", ".jpg")) if p.exists()), None
             )
             if rgb is not None:
-                yield exr.stem, poses.load_rgb_panorama(rgb), imageio.read_depth_exr(exr)
+                yield exr.stem, poses.load_rgb_panorama(rgb), codecs.read_depth_exr(exr)
         return
     for i in range(args.scenes):
         scene = generate(args.first_seed + i, height=args.height, kind=args.kind)
@@ -70,13 +73,13 @@ def evaluate(args: argparse.Namespace) -> dict:
     total = len(samples) if args.data else args.scenes
     for _, rgb, gt in progress(samples, total=total, label="eval-depth"):
         pitch, roll = rng.uniform(-90, 90), rng.uniform(-180, 180)
-        v = rotation.pitch_roll_to_vector(pitch, roll)
-        tilt_to_v = rotation.align_rotation(v).T  # I_v(d) = I(Q(v) d)
+        v = sphere.pitch_roll_to_vector(pitch, roll)
+        tilt_to_v = sphere.align_rotation(v).T  # I_v(d) = I(Q(v) d)
         inputs = {
             "original": (rgb, gt),
-            "rotated": (rotation.rotate(rgb, tilt_to_v), rotation.rotate_depth(gt, tilt_to_v)),
+            "rotated": (resample.rotate(rgb, tilt_to_v), resample.rotate_depth(gt, tilt_to_v)),
         }
-        angles.append((rotation.tilt_deg(v), pitch, roll))
+        angles.append((sphere.tilt_deg(v), pitch, roll))
         for k, (_, orientation, model, psi) in enumerate(ROWS):
             image, truth = inputs[orientation]
             if model is None:

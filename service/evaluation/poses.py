@@ -10,22 +10,23 @@ from pathlib import Path
 
 import numpy as np
 
-from service import imageio, preprocess, rotation
+from service.geometry import resample, sphere
+from service.io import codecs, pixels
 
 
 def load_rgb_panorama(path: str | Path) -> np.ndarray:
     """A panorama as RGB uint8 at full resolution, made exactly 2:1 if it is slightly off."""
-    image = preprocess.to_rgb8(imageio.read_image(path))
+    image = pixels.to_rgb8(codecs.read_image(path))
     height, width = image.shape[:2]
     if width != 2 * height:
-        image = preprocess.resize_for_model(image, (height, 2 * height))
+        image = pixels.resize_image(image, (height, 2 * height))
     return image
 
 
 def tilt(upright: np.ndarray, v: np.ndarray, hw: tuple[int, int] | None = None) -> np.ndarray:
     """The upright image seen with up vector ``v``, rotated at full size, then resized to ``hw``."""
-    tilted = rotation.rotate(upright, rotation.align_rotation(v).T)
-    return tilted if hw is None else preprocess.resize_for_model(tilted, hw)
+    tilted = resample.rotate(upright, sphere.align_rotation(v).T)
+    return tilted if hw is None else pixels.resize_image(tilted, hw)
 
 
 def dealt_poses(count: int, sources: int, seed: int) -> np.ndarray:
@@ -34,6 +35,6 @@ def dealt_poses(count: int, sources: int, seed: int) -> np.ndarray:
     Returns (sources, count, 3): source i gets ``out[i]``. Together the poses cover every tilt
     evenly, and no two sources share a pose.
     """
-    vectors = rotation.fibonacci_upright_vectors(count * sources)
+    vectors = sphere.fibonacci_upright_vectors(count * sources)
     order = np.random.default_rng(seed).permutation(count * sources)
     return vectors[order].reshape(sources, count, 3)

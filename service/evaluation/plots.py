@@ -8,7 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from service import imageio
+from service.io import codecs
 
 PALETTE = [
     (31, 119, 180),
@@ -68,7 +68,7 @@ def line_chart(
     _text(img, title, (left, 25), 0.55)
     _text(img, x_label, (left + plot_w // 2 - 60, height - 12))
     _text(img, y_label, (8, top - 8))
-    imageio.write_image(path, img)
+    codecs.write_image(path, img)
 
 
 def heatmap(
@@ -114,4 +114,4 @@ def heatmap(
     sheet = np.concatenate([*panels, bar], axis=1)
     header = np.full((30, sheet.shape[1], 3), 255, np.uint8)
     _text(header, f"{title}; rows: {row_label}", (10, 20), 0.5)
-    imageio.write_image(path, cv2.cvtColor(np.concatenate([header, sheet]), cv2.COLOR_BGR2RGB))
+    codecs.write_image(path, cv2.cvtColor(np.concatenate([header, sheet]), cv2.COLOR_BGR2RGB))

@@ -8,7 +8,7 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
 
-from service.errors import ApiError
+from service.api.errors import ApiError
 
 T = TypeVar("T")
 

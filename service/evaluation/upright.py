@@ -17,11 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
-from service import plots, poses, rotation
-from service.datasets import real_panoramas, split_real
-from service.pipeline import estimate_upright
-from service.progress import progress
-from service.upright import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL, UprightEstimator
+from service.cli.progress import progress
+from service.evaluation import plots, poses
+from service.evaluation.datasets import real_panoramas, split_real
+from service.geometry import sphere
+from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
+from service.inference.upright import UprightEstimator
+from service.pipeline.upright import estimate_upright
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
 PITCH_EDGES = np.linspace(-90, 90, 13)  # 15 degree cells
@@ -78,7 +80,7 @@ def summarise(
     medians (``by_group``); with ``model_errors`` (the CNN's own errors, for a refined
     variant) the share of samples that the refinement made worse by more than 2 degrees.
     """
-    pitch_roll = np.array([rotation.vector_to_pitch_roll(v) for v in vectors])
+    pitch_roll = np.array([sphere.vector_to_pitch_roll(v) for v in vectors])
     grid = cell_medians(errors, pitch_roll)
     extra: dict = {}
     if kinds is not None:
@@ -160,11 +162,11 @@ def evaluate(args: argparse.Namespace) -> dict:
                 ).vector
             vector = estimates[key]
             if variant.refine:  # as the service does; lines from the full-size tilted image
-                model_errors[variant.label].append(rotation.angular_error_deg(vector, v))
+                model_errors[variant.label].append(sphere.angular_error_deg(vector, v))
                 vector = estimate_upright(
                     tilted, model, variant.augment, model_input=small[model.input_hw]
                 ).vector
-            errors[variant.label].append(rotation.angular_error_deg(vector, v))
+            errors[variant.label].append(sphere.angular_error_deg(vector, v))
     truth_arr, kinds_arr = np.array(truth), np.array(kinds)
     results = {
         label: summarise(

@@ -24,7 +24,9 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-from service import imageio, poses, preprocess, rotation
+from service.evaluation import poses
+from service.geometry import sphere
+from service.io import codecs, pixels
 
 CAP_RADIUS_DEG = (10.0, 40.0)
 FILLS = ("black", "grey", "blur")
@@ -42,7 +44,7 @@ SMALL_HW = (256, 512)
 
 def _cap_rows(height: int, radius_deg: float) -> int:
     """Rows of an H-row panorama within ``radius_deg`` of a pole (row centres)."""
-    latitudes = np.degrees(rotation.latitudes(height))
+    latitudes = np.degrees(sphere.latitudes(height))
     return int(np.sum(latitudes > 90.0 - radius_deg))
 
 
@@ -94,7 +96,7 @@ def _tripod(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     out = image.copy()
     height, width = image.shape[:2]
     rows = _cap_rows(height, 50.0)
-    d = rotation.equirect_directions(height, width)[height - rows :]
+    d = sphere.equirect_directions(height, width)[height - rows :]
     tilt = math.radians(rng.uniform(0.0, 3.0))
     azimuth = rng.uniform(0.0, 2.0 * math.pi)
     centre = np.array(
@@ -125,11 +127,11 @@ def _dark(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 def _jpeg(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     quality = int(rng.integers(5, 21))
-    return imageio.decode_image(imageio.encode_image(image, ".jpg", quality))
+    return codecs.decode_image(codecs.encode_image(image, ".jpg", quality))
 
 
 def _small(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    return preprocess.resize_for_model(image, SMALL_HW)
+    return pixels.resize_image(image, SMALL_HW)
 
 
 _APPLY: dict[str, Callable[[np.ndarray, np.random.Generator], np.ndarray]] = {
@@ -157,4 +159,4 @@ def captured(
     tilted = poses.tilt(scene, v)
     if name in CAPTURE_CONDITIONS:
         tilted = _APPLY[name](tilted, rng)
-    return tilted if hw is None else preprocess.resize_for_model(tilted, hw)
+    return tilted if hw is None else pixels.resize_image(tilted, hw)

@@ -17,16 +17,18 @@ from pathlib import Path
 
 import numpy as np
 
-from service import imageio, rotation
-from service.client import UprightClient
-from service.decode import decode_upload
-from service.depth import DepthEstimator
-from service.pipeline import estimate_upright, run_pipeline
-from service.preprocess import to_rgb8
-from service.progress import progress
-from service.refine import refinement_fields
-from service.settings import Settings
-from service.upright import UprightEstimator, vector_summary
+from service.api.client import UprightClient
+from service.api.settings import Settings
+from service.cli.progress import progress
+from service.geometry import resample, sphere
+from service.geometry.vanishing import refinement_fields
+from service.inference.depth import DepthEstimator
+from service.inference.upright import UprightEstimator, vector_summary
+from service.io import codecs
+from service.io.decode import decode_upload
+from service.io.pixels import to_rgb8
+from service.pipeline.depth import run_pipeline
+from service.pipeline.upright import estimate_upright
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
 
@@ -47,7 +49,7 @@ def input_files(items: list[str]) -> list[Path]:
 
 def write_ply(path: Path, depth: np.ndarray, rgb: np.ndarray, frame: np.ndarray, step: int) -> int:
     """Binary PLY of points depth * direction (rotated by ``frame``), coloured; returns count."""
-    directions = rotation.equirect_directions(*depth.shape)[::step, ::step] @ frame.T
+    directions = sphere.equirect_directions(*depth.shape)[::step, ::step] @ frame.T
     d = depth[::step, ::step]
     colours = rgb[::step, ::step]
     valid = d > 0
@@ -93,7 +95,7 @@ class LocalRunner:
                 },
             )
             if args.aligned:
-                yield "aligned", rotation.rotate(image, rotation.align_rotation(result.vector))
+                yield "aligned", resample.rotate(image, sphere.align_rotation(result.vector))
         elif args.command == "depth":
             yield "depth", self.depth.predict(image).depth
         else:
@@ -140,9 +142,9 @@ class RemoteRunner:
             result = self.client.upright(path, **options)
             yield "json", result.model_dump()
             if args.aligned:
-                yield "aligned", imageio.decode_image(self.client.aligned_image(path, **options))
+                yield "aligned", codecs.decode_image(self.client.aligned_image(path, **options))
         elif args.command == "depth":
-            yield "depth", imageio.decode_depth_exr(self.client.depth(path))
+            yield "depth", codecs.decode_depth_exr(self.client.depth(path))
         else:
             result = self.client.pipeline(
                 path,
@@ -151,13 +153,13 @@ class RemoteRunner:
                 upright=args.upright,
                 **options,
             )
-            aligned = imageio.decode_image(base64.b64decode(result.aligned_image.data))
-            depth = imageio.decode_depth_exr(base64.b64decode(result.depth.data))
+            aligned = codecs.decode_image(base64.b64decode(result.aligned_image.data))
+            depth = codecs.decode_depth_exr(base64.b64decode(result.depth.data))
             yield "json", result.model_dump(exclude={"aligned_image", "depth"})
             yield "aligned", aligned
             yield "depth", depth
             in_aligned_frame = result.applied and not result.derotated
-            colours = aligned if in_aligned_frame else imageio.read_image(path)
+            colours = aligned if in_aligned_frame else codecs.read_image(path)
             yield "ply", (np.array(result.upright), depth, colours, in_aligned_frame)
 
 
@@ -166,7 +168,7 @@ def _vector_json(v: np.ndarray, model: str, notes: list[str]) -> dict:
 
 
 def _parse_upright(text: str | None) -> np.ndarray | None:
-    return None if text is None else rotation.as_unit_vector([float(x) for x in text.split(",")])
+    return None if text is None else sphere.as_unit_vector([float(x) for x in text.split(",")])
 
 
 def run(args: argparse.Namespace) -> int:
@@ -191,10 +193,10 @@ def _write(out: Path, stem: str, kind: str, value: object, args: argparse.Namesp
     if kind == "json":
         (out / f"{stem}.json").write_text(json.dumps(value, indent=2))
     elif kind == "aligned":
-        imageio.write_image(out / f"{stem}.aligned.jpg", value)
+        codecs.write_image(out / f"{stem}.aligned.jpg", value)
     elif kind == "depth":
-        imageio.write_depth_exr(out / f"{stem}.depth.exr", value)
-        imageio.write_image(out / f"{stem}.depth.png", imageio.depth_preview(value))
+        codecs.write_depth_exr(out / f"{stem}.depth.exr", value)
+        codecs.write_image(out / f"{stem}.depth.png", codecs.depth_preview(value))
     elif kind == "ply" and args.ply:
         v, depth, colours, in_aligned_frame = value
         write_ply(
@@ -211,7 +213,7 @@ def _ply_frame(v: np.ndarray, in_aligned_frame: bool, wanted: str) -> np.ndarray
 
     Camera-frame points p map to gravity-aligned Q(v) p; aligned-frame points to Q(v)^T p.
     """
-    q = rotation.align_rotation(v)
+    q = sphere.align_rotation(v)
     if in_aligned_frame:
         return np.eye(3) if wanted == "gravity" else q.T
     return q if wanted == "gravity" else np.eye(3)

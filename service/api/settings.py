@@ -10,7 +10,7 @@ from pathlib import Path
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from service.upright import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
+from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
 
 
 class Settings(BaseSettings):

@@ -22,6 +22,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+DEFAULT_MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+"""The models folder shipped with the package (manifests beside their ONNX files)."""
+DEFAULT_UPRIGHT_MODEL = "upright-int8"
+"""The VectorUp the service runs: the int8 copy of ``upright`` (faster on CPU; model card)."""
+
 
 @dataclass(frozen=True)
 class InputSpec:

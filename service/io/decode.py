@@ -11,10 +11,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from service import imageio, preprocess
-from service.errors import ApiError
-from service.image_header import CorruptHeaderError, UnsupportedFormatError, read_header
-from service.settings import Settings
+from service.api.errors import ApiError
+from service.api.settings import Settings
+from service.io import codecs, pixels
+from service.io.header import CorruptHeaderError, UnsupportedFormatError, read_header
 
 
 @dataclass
@@ -63,7 +63,7 @@ def decode_upload(data: bytes, settings: Settings) -> DecodedImage:
             f"an equirectangular panorama is 2:1 (one pixel of slack); got {width}x{height}",
         )
     try:
-        image = imageio.decode_image(data)
+        image = codecs.decode_image(data)
     except ValueError as exc:
         raise ApiError(422, "corrupt_image", "the image data could not be decoded") from exc
     if image.shape[1] != width or image.shape[0] != height:
@@ -75,6 +75,6 @@ def decode_upload(data: bytes, settings: Settings) -> DecodedImage:
     if image.dtype not in (np.uint8, np.uint16):
         raise ApiError(415, "unsupported_format", f"pixel type {image.dtype} is not supported")
     if width != 2 * height:
-        image = preprocess.resize_for_model(image, (height, 2 * height))
+        image = pixels.resize_image(image, (height, 2 * height))
         notes.append(f"resized from {width}x{height} to {2 * height}x{height} to be exactly 2:1")
     return DecodedImage(image, header.format, width, height, notes)

@@ -1,0 +1,92 @@
+"""Pinhole (perspective) views of an equirectangular panorama, through the resampling core."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from service.geometry.resample import (
+    KERNEL_REACH,
+    Interpolation,
+    check_equirect,
+    interpolation_flag,
+    pad_for_sampling,
+    remap,
+)
+from service.geometry.sphere import check_rotation, direction_to_lonlat, lonlat_to_pixel
+
+
+def perspective_focal(width: int, fov_deg: float) -> float:
+    """Focal length in pixels of a pinhole view ``width`` pixels wide with horizontal FOV
+    ``fov_deg`` degrees: f = (W / 2) / tan(fov / 2)."""
+    if not 0.0 < fov_deg < 180.0:
+        raise ValueError(f"fov_deg must be in (0, 180). Got {fov_deg}.")
+    return 0.5 * width / math.tan(math.radians(fov_deg) / 2.0)
+
+
+def perspective_pixel_to_direction(
+    u: np.ndarray | float,
+    r: np.ndarray | float,
+    rotation: np.ndarray,
+    fov_deg: float,
+    width: int,
+    height: int,
+) -> np.ndarray:
+    """Unit directions (..., 3), in the panorama's frame, of pixels (``u``, ``r``) of a view.
+
+    The view is a pinhole camera at the sphere's centre whose frame is the panorama's frame
+    turned by ``rotation``: it looks along ``rotation @ (1, 0, 0)``, its image right is
+    ``rotation @ (0, -1, 0)`` and its image up ``rotation @ (0, 0, 1)`` (so ``rotation = I``
+    looks at the panorama's centre, upright). Pixel centres sit at integers (OpenCV's
+    convention, as ``cv2.remap`` and the line segment detector use them), the principal point
+    at ((W - 1) / 2, (H - 1) / 2), square pixels of focal ``perspective_focal(W, fov_deg)``::
+
+        ray = (f, -(u - cx), -(r - cy)),   d = rotation @ ray / |ray|
+    """
+    rot = check_rotation(rotation)
+    f = perspective_focal(width, fov_deg)
+    u = np.asarray(u, dtype=np.float64)
+    r = np.asarray(r, dtype=np.float64)
+    u, r = np.broadcast_arrays(u, r)
+    ray = np.stack([np.full(u.shape, f), (width - 1) / 2.0 - u, (height - 1) / 2.0 - r], -1)
+    ray /= np.linalg.norm(ray, axis=-1, keepdims=True)
+    return ray @ rot.T
+
+
+def perspective_map(
+    rotation: np.ndarray,
+    fov_deg: float,
+    out_hw: tuple[int, int],
+    in_hw: tuple[int, int],
+    pad: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Source (column, row), float32 (H_out, W_out) each, of every pixel of a pinhole view
+    (see ``perspective_pixel_to_direction``) in an ``in_hw`` panorama padded by ``pad`` pixels
+    (see ``pad_for_sampling``), ready for ``cv2.remap``."""
+    out_h, out_w = int(out_hw[0]), int(out_hw[1])
+    if out_h < 1 or out_w < 1:
+        raise ValueError(f"out_hw must be positive. Got {out_hw}.")
+    rows, cols = np.mgrid[0:out_h, 0:out_w]
+    d = perspective_pixel_to_direction(cols, rows, rotation, fov_deg, out_w, out_h)
+    u, r = lonlat_to_pixel(*direction_to_lonlat(d), in_hw[1], in_hw[0])
+    return (u + pad).astype(np.float32), (r + pad).astype(np.float32)
+
+
+def perspective_view(
+    image: np.ndarray,
+    rotation: np.ndarray,
+    fov_deg: float,
+    out_hw: tuple[int, int],
+    interpolation: Interpolation = "bilinear",
+) -> np.ndarray:
+    """A pinhole view (H_out, W_out[, C]) of an equirectangular ``image``, same dtype.
+
+    out(u, r) = image(d(u, r)) with d from ``perspective_pixel_to_direction``; samples wrap
+    across the seam and the poles like ``rotate``.
+    """
+    check_equirect(image)
+    flag = interpolation_flag(interpolation)
+    pad = KERNEL_REACH[interpolation]
+    maps = perspective_map(rotation, fov_deg, out_hw, image.shape[:2], pad)
+    return remap(pad_for_sampling(image, pad), maps, flag)

@@ -1,0 +1,334 @@
+"""Equirectangular resampling: rotating panoramas and depth maps, out(d) = I(R^T d).
+
+Frame, pixel centres and the meaning of R: ``service.geometry.sphere``. Samples wrap across the
++-180 degree seam and continue across a pole on the opposite meridian (``pad_for_sampling``).
+The source coordinates of each output pixel are computed block of rows by block of rows on a
+thread pool and resampled by ``cv2.remap`` while they are still in cache.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import Literal
+
+import cv2
+import numpy as np
+
+from service.geometry.sphere import check_rotation, latitudes, longitudes
+
+Interpolation = Literal["nearest", "bilinear", "bicubic", "lanczos"]
+
+
+SUPPORTED_DTYPES = (np.dtype(np.uint8), np.dtype(np.uint16), np.dtype(np.float32))
+
+
+_CV2_INTERPOLATION = {
+    "nearest": cv2.INTER_NEAREST,
+    "bilinear": cv2.INTER_LINEAR,
+    "bicubic": cv2.INTER_CUBIC,
+    "lanczos": cv2.INTER_LANCZOS4,
+}
+
+
+# Source pixels each side of a sample that an interpolation kernel reads.
+KERNEL_REACH = {"nearest": 1, "bilinear": 1, "bicubic": 2, "lanczos": 4}
+
+
+_YAW_TOLERANCE = 1e-9
+
+
+_MAP_CHUNK_PIXELS = 1 << 19  # rows per task sized so that temporaries stay in cache
+
+
+_INT16_LIMIT = 32767  # cv2's fixed-point maps hold int16 pixel coordinates
+
+
+def _all_cores() -> int:
+    return max(1, min(os.cpu_count() or 1, 8))
+
+
+_map_threads = _all_cores()
+
+
+_map_pool = ThreadPoolExecutor(max_workers=_map_threads, thread_name_prefix="upright360-map")
+
+
+def set_image_threads(count: int) -> None:
+    """Threads that one resampling call (and OpenCV inside it) may use; 0: all cores, up to 8.
+
+    The default is all cores, the fastest for one image at a time. A server that already
+    computes several requests at once gains nothing from more and sets 1.
+    """
+    global _map_threads, _map_pool
+    count = count or _all_cores()
+    if count != _map_threads:
+        _map_pool.shutdown(wait=True)
+        _map_threads = count
+        _map_pool = ThreadPoolExecutor(max_workers=count, thread_name_prefix="upright360-map")
+    cv2.setNumThreads(count)
+
+
+def check_equirect(image: np.ndarray, name: str = "image") -> None:
+    """Raise ``ValueError`` unless ``image`` is an H x 2H panorama the core can resample.
+
+    Accepted: shape (H, W) or (H, W, C) with C in 1..4, W = 2H, H >= 2, dtype uint8,
+    uint16 or float32.
+    """
+    if not isinstance(image, np.ndarray):
+        raise ValueError(f"{name} must be a numpy array. Got {type(image).__name__}.")
+    if image.ndim not in (2, 3) or (image.ndim == 3 and not 1 <= image.shape[2] <= 4):
+        raise ValueError(f"{name} must be (H, W) or (H, W, 1..4). Got shape {image.shape}.")
+    height, width = image.shape[:2]
+    if height < 2 or width != 2 * height:
+        raise ValueError(
+            f"{name} must be equirectangular, W = 2H and H >= 2. Got {width}x{height} (WxH)."
+        )
+    if image.dtype not in SUPPORTED_DTYPES:
+        raise ValueError(f"{name} dtype must be uint8, uint16 or float32. Got {image.dtype}.")
+
+
+def _out_shape(image: np.ndarray, out_hw: tuple[int, int] | None) -> tuple[int, int]:
+    if out_hw is None:
+        return image.shape[0], image.shape[1]
+    height, width = int(out_hw[0]), int(out_hw[1])
+    if height < 1 or width < 1:
+        raise ValueError(f"out_hw must be positive. Got {out_hw}.")
+    return height, width
+
+
+def yaw_shift_columns(rotation: np.ndarray, width: int) -> int | None:
+    """Columns ``s`` with ``rotate(I, rotation) == np.roll(I, s, axis=1)``, or None.
+
+    A rotation about z by a multiple of 2*pi/W is a circular column shift: out(d) = I(R^T d)
+    reads each output column ``u`` from column ``u - s`` with ``s = -angle * W / (2*pi)``.
+    """
+    r = np.asarray(rotation, dtype=np.float64)
+    if abs(r[2, 2] - 1.0) > _YAW_TOLERANCE or np.abs(r[:2, 2]).max() > _YAW_TOLERANCE:
+        return None
+    columns = -math.atan2(r[1, 0], r[0, 0]) * width / (2.0 * math.pi)
+    nearest = round(columns)
+    if abs(columns - nearest) > 1e-6:
+        return None
+    return int(nearest) % width
+
+
+def pad_for_sampling(image: np.ndarray, pad: int) -> np.ndarray:
+    """``image`` padded by ``pad`` pixels so that samples wrap across the seam and the poles.
+
+    Columns wrap around longitude. A row above the top continues on the opposite meridian:
+    padded row ``-1 - k`` is row ``k`` shifted by W/2 (likewise at the bottom).
+    """
+    height, width = image.shape[:2]
+    padded = np.empty((height + 2 * pad, width + 2 * pad, *image.shape[2:]), image.dtype)
+    padded[pad : pad + height, pad : pad + width] = image
+    padded[:pad, pad : pad + width] = np.roll(image[pad - 1 :: -1], width // 2, axis=1)
+    padded[pad + height :, pad : pad + width] = np.roll(image[: -pad - 1 : -1], width // 2, axis=1)
+    padded[:, :pad] = padded[:, width : width + pad]
+    padded[:, pad + width :] = padded[:, pad : 2 * pad]
+    return padded
+
+
+def _map_rows(
+    q: np.ndarray, phi_rows: np.ndarray, in_hw: tuple[int, int], out_w: int, pad: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Source (column, row) for the output rows at latitudes ``phi_rows``, float32 each.
+
+    Source direction s = q @ d(lam, phi) = cos(phi) * (q0 cos(lam) - q1 sin(lam)) + q2 sin(phi),
+    with q0, q1, q2 the columns of q = R^T: separable in (lat, lon), so each component is one
+    broadcast multiply-add. Angles use float32 arctan2 (SIMD); the latitude is
+    atan2(z, sqrt(x^2 + y^2)), which stays accurate at the poles.
+    """
+    in_h, in_w = in_hw
+    lam = longitudes(out_w)
+    cos_lam, sin_lam = np.cos(lam), np.sin(lam)
+    cos_phi = np.cos(phi_rows).astype(np.float32)[:, None]
+    sin_phi = np.sin(phi_rows).astype(np.float32)[:, None]
+    shape = (len(phi_rows), out_w)
+    x, y, z = (np.empty(shape, np.float32) for _ in range(3))
+    for k, comp in enumerate((x, y, z)):
+        column_term = (q[k, 0] * cos_lam - q[k, 1] * sin_lam).astype(np.float32)[None, :]
+        np.multiply(cos_phi, column_term, out=comp)
+        comp += np.float32(q[k, 2]) * sin_phi
+    map_u = np.arctan2(y, x)  # minus the source longitude
+    map_u *= np.float32(-in_w / (2.0 * np.pi))
+    map_u += np.float32(in_w / 2.0 - 0.5 + pad)
+    np.multiply(x, x, out=x)
+    np.multiply(y, y, out=y)
+    x += y
+    np.sqrt(x, out=x)
+    map_v = np.arctan2(z, x)  # the source latitude
+    map_v *= np.float32(-in_h / np.pi)
+    map_v += np.float32(in_h / 2.0 - 0.5 + pad)
+    return map_u, map_v
+
+
+def _row_blocks(out_hw: tuple[int, int]) -> list[slice]:
+    """Output row blocks for the thread pool, sized so that their temporaries stay in cache."""
+    out_h, out_w = out_hw
+    count = min(out_h, max(_map_threads, out_h * out_w // _MAP_CHUNK_PIXELS))
+    bounds = np.linspace(0, out_h, count + 1).astype(int)
+    return [slice(a, b) for a, b in itertools.pairwise(bounds) if b > a]
+
+
+def sampling_map(
+    rotation: np.ndarray,
+    in_hw: tuple[int, int],
+    out_hw: tuple[int, int],
+    pad: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Source (column, row) of every output pixel of out(d) = I(R^T d), float32 (H_out, W_out).
+
+    Coordinates are in pixels of the source padded by ``pad`` (see ``pad_for_sampling``).
+    Blocks of rows are computed on a thread pool (NumPy releases the GIL).
+    """
+    q = check_rotation(rotation).T
+    phi = latitudes(out_hw[0])
+    blocks = _row_blocks(out_hw)
+    parts = list(_map_pool.map(lambda rows: _map_rows(q, phi[rows], in_hw, out_hw[1], pad), blocks))
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+
+def remap(padded: np.ndarray, maps: tuple[np.ndarray, np.ndarray | None], flag: int) -> np.ndarray:
+    out = cv2.remap(padded, maps[0], maps[1], flag, borderMode=cv2.BORDER_REPLICATE)
+    if padded.ndim == 3 and out.ndim == 2:
+        out = out[:, :, None]
+    return out
+
+
+def interpolation_flag(interpolation: str) -> int:
+    """OpenCV's flag for an ``Interpolation`` name; ``ValueError`` for any other."""
+    if interpolation not in _CV2_INTERPOLATION:
+        raise ValueError(
+            f"interpolation must be one of {sorted(_CV2_INTERPOLATION)}. Got {interpolation!r}."
+        )
+    return _CV2_INTERPOLATION[interpolation]
+
+
+def _sample_blocks(
+    rotation: np.ndarray,
+    in_hw: tuple[int, int],
+    out: np.ndarray,
+    pad: int,
+    sample: Callable[[tuple[np.ndarray, np.ndarray]], np.ndarray],
+) -> np.ndarray:
+    """Fill ``out`` block of rows by block of rows on the thread pool: ``sample(maps)`` gets
+    the block's float32 source (column, row) maps while they are still in cache, so the
+    full-size map is never materialised."""
+    q = rotation.T
+    out_hw = out.shape[:2]
+    phi = latitudes(out_hw[0])
+
+    def fill(rows: slice) -> None:
+        out[rows] = sample(_map_rows(q, phi[rows], in_hw, out_hw[1], pad))
+
+    list(_map_pool.map(fill, _row_blocks(out_hw)))
+    return out
+
+
+def _rotate_blocks(
+    padded: np.ndarray,
+    rotation: np.ndarray,
+    in_hw: tuple[int, int],
+    out_hw: tuple[int, int],
+    pad: int,
+    flag: int,
+) -> np.ndarray:
+    """Map and remap ``padded`` block by block (``_sample_blocks``)."""
+    # cv2 quantises float maps to 1/32 pixel for integer images anyway; doing it per block
+    # is faster. Float images keep float maps, which cv2 interpolates exactly.
+    fixed_point = padded.dtype != np.float32 and max(padded.shape[:2]) < _INT16_LIMIT
+
+    def sample(maps: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        if fixed_point:
+            maps = cv2.convertMaps(*maps, cv2.CV_16SC2, nninterpolation=flag == cv2.INTER_NEAREST)
+        return remap(padded, maps, flag)
+
+    out = np.empty((*out_hw, *padded.shape[2:]), padded.dtype)
+    return _sample_blocks(rotation, in_hw, out, pad, sample)
+
+
+def rotate(
+    image: np.ndarray,
+    rotation: np.ndarray,
+    out_hw: tuple[int, int] | None = None,
+    interpolation: Interpolation = "bilinear",
+) -> np.ndarray:
+    """Rotate an equirectangular image: out(d) = image(R^T d) for every output direction d.
+
+    ``image``: (H, 2H) or (H, 2H, 1..4), uint8/uint16/float32; the result has the same dtype
+    and channels, size ``out_hw`` = (H_out, W_out) (default: the input's). Longitude wraps and
+    samples across a pole continue on the opposite meridian. A rotation about z by a multiple
+    of 2*pi/W with an unchanged size is an exact column shift. Bicubic and Lanczos results of
+    float images are clipped to the input's range (the kernels overshoot).
+    """
+    check_equirect(image)
+    rotation = check_rotation(rotation)
+    flag = interpolation_flag(interpolation)
+    out_h, out_w = _out_shape(image, out_hw)
+    if (out_h, out_w) == image.shape[:2]:
+        shift = yaw_shift_columns(rotation, image.shape[1])
+        if shift is not None:
+            return np.roll(image, shift, axis=1)
+    pad = KERNEL_REACH[interpolation]
+    out = _rotate_blocks(
+        pad_for_sampling(image, pad),
+        rotation,
+        image.shape[:2],
+        (out_h, out_w),
+        pad,
+        flag,
+    )
+    if image.dtype == np.float32 and interpolation in ("bicubic", "lanczos"):
+        np.clip(out, image.min(), image.max(), out=out)
+    return out
+
+
+def rotate_depth(
+    depth: np.ndarray,
+    rotation: np.ndarray,
+    out_hw: tuple[int, int] | None = None,
+    max_relative_step: float = 0.05,
+) -> np.ndarray:
+    """Depth-safe rotation of a depth map (H, 2H) float32, metres along the ray, 0 = invalid.
+
+    Each output pixel is bilinear where its four source neighbours are all valid and lie on one
+    surface (max/min <= 1 + ``max_relative_step``), and the nearest source value otherwise. So
+    no value is ever interpolated across a depth edge (no flying pixels), invalid pixels never
+    bleed into valid ones, and a yaw by whole columns is an exact shift. Depth values are moved
+    between pixels, never changed by the rotation itself.
+    """
+    check_equirect(depth, "depth")
+    if depth.ndim == 3:
+        if depth.shape[2] != 1:
+            raise ValueError(f"depth must have one channel. Got shape {depth.shape}.")
+        depth = depth[:, :, 0]
+    if depth.dtype != np.float32:
+        raise ValueError(f"depth must be float32 metres. Got {depth.dtype}.")
+    if not np.all(np.isfinite(depth)) or depth.min() < 0:
+        raise ValueError("depth must be finite and >= 0 (0 marks invalid pixels).")
+    rotation = check_rotation(rotation)
+    out_h, out_w = _out_shape(depth, out_hw)
+    if (out_h, out_w) == depth.shape:
+        shift = yaw_shift_columns(rotation, depth.shape[1])
+        if shift is not None:
+            return np.roll(depth, shift, axis=1)
+    padded = pad_for_sampling(depth, 1)
+    block = np.ones((2, 2), np.uint8)
+    # min / max over the 2x2 block whose top-left pixel is the sample's floor, one image.
+    block_min = cv2.erode(padded, block, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
+    block_max = cv2.dilate(padded, block, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
+    bounds = np.dstack([block_min, block_max])
+    step = np.float32(1.0 + max_relative_step)
+
+    def sample(maps: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        corner_maps = (maps[0] - np.float32(0.5), maps[1] - np.float32(0.5))
+        low, high = cv2.split(remap(bounds, corner_maps, cv2.INTER_NEAREST))
+        smooth = (low > 0) & (high <= low * step)
+        linear = remap(padded, maps, cv2.INTER_LINEAR)
+        return np.where(smooth, linear, remap(padded, maps, cv2.INTER_NEAREST))
+
+    return _sample_blocks(rotation, depth.shape, np.empty((out_h, out_w), np.float32), 1, sample)
