@@ -57,7 +57,7 @@ def tilted_samples(args: argparse.Namespace) -> Iterator[tuple[np.ndarray, str, 
         return
     if not args.images:
         raise SystemExit("--images or --synthetic is needed")
-    paths = image_paths(Path(args.images), args.split)
+    paths = image_paths([Path(folder) for folder in args.images], args.split)
     lattice = poses.dealt_poses(args.poses, len(paths), args.seed)
     for i, (path, kind) in enumerate(paths):
         upright = poses.load_rgb_panorama(path)
@@ -67,7 +67,7 @@ def tilted_samples(args: argparse.Namespace) -> Iterator[tuple[np.ndarray, str, 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--images", help="real panoramas folder (SOURCES.tsv)")
+    parser.add_argument("--images", nargs="*", help="real panorama folders (SOURCES.tsv)")
     parser.add_argument("--synthetic", type=int, default=0, help="held-out rooms instead")
     parser.add_argument("--split", choices=["train", "validation"], default="train")
     parser.add_argument("--poses", type=int, default=20, help="poses per panorama")

@@ -6,9 +6,9 @@ import json
 
 import numpy as np
 
-from service.cli.batch import write_ply
 from service.cli.main import main
 from service.geometry import resample, sphere
+from service.geometry.pointcloud import encode_ply
 from service.io import codecs
 from service.synthetic import generate
 
@@ -37,16 +37,13 @@ def test_ply_points_lie_at_depth_along_directions(tmp_path):
     depth = np.full((8, 16), 2.0, np.float32)
     depth[0, 0] = 0.0
     rgb = np.zeros((8, 16, 3), np.uint8)
-    count = write_ply(tmp_path / "p.ply", depth, rgb, np.eye(3), 1)
-    assert count == 8 * 16 - 1
-    data = (tmp_path / "p.ply").read_bytes()
+    data = encode_ply(depth, rgb, np.eye(3), 1)
     body = data[data.index(b"end_header\n") + len(b"end_header\n") :]
     record = np.frombuffer(body, dtype=[("p", "<f4", 3), ("c", "u1", 3)])
+    assert len(record) == 8 * 16 - 1 and b"element vertex 127\n" in data
     np.testing.assert_allclose(np.linalg.norm(record["p"], axis=1), 2.0, rtol=1e-6)
     # gravity frame for a tilted camera: points are rotated by Q(v)
     v = sphere.pitch_roll_to_vector(0.0, 90.0)
-    write_ply(tmp_path / "g.ply", depth, rgb, sphere.align_rotation(v), 1)
-    g = np.frombuffer(
-        (tmp_path / "g.ply").read_bytes()[len(data) - len(body) :], dtype=record.dtype
-    )
+    gravity = encode_ply(depth, rgb, sphere.align_rotation(v), 1)
+    g = np.frombuffer(gravity[len(data) - len(body) :], dtype=record.dtype)
     np.testing.assert_allclose(g["p"], record["p"] @ sphere.align_rotation(v).T, atol=1e-5)

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from service.api.errors import ApiError
-from service.api.settings import Settings
+from service.api.errors import INPUT_STATUS
+from service.errors import InputError
 from service.io import codecs
-from service.io.decode import decode_upload
-from service.io.header import CorruptHeaderError, UnsupportedFormatError, read_header
+from service.io.decode import DecodeLimits, decode_panorama
+from service.io.header import read_header
 
-SETTINGS = Settings(max_upload_bytes=2_000_000, max_width=400, max_height=200)
+LIMITS = DecodeLimits(max_width=400, max_height=200)
 
 
 @pytest.mark.parametrize(
@@ -32,23 +32,25 @@ def test_header_size_matches_the_encoded_image(ext, channels):
 
 
 def test_header_errors():
-    with pytest.raises(UnsupportedFormatError):
-        read_header(b"GIF89a....")
-    with pytest.raises(CorruptHeaderError):
-        read_header(b"\x89PNG\r\n\x1a\n\x00\x00")
-    with pytest.raises(CorruptHeaderError):
-        read_header(b"\xff\xd8\xff\xe0\x00\x10JFIF\x00")
+    for data, code in (
+        (b"GIF89a....", "unsupported_format"),
+        (b"\x89PNG\r\n\x1a\n\x00\x00", "corrupt_image"),
+        (b"\xff\xd8\xff\xe0\x00\x10JFIF\x00", "corrupt_image"),
+    ):
+        with pytest.raises(InputError) as info:
+            read_header(data)
+        assert info.value.code == code
 
 
 def error_of(data: bytes) -> tuple[int, str]:
-    with pytest.raises(ApiError) as info:
-        decode_upload(data, SETTINGS)
-    return info.value.status, info.value.code
+    with pytest.raises(InputError) as info:
+        decode_panorama(data, LIMITS)
+    return INPUT_STATUS[info.value.code], info.value.code
 
 
 def test_limits_and_aspect():
     ok = np.zeros((100, 200, 3), np.uint8)
-    assert decode_upload(codecs.encode_image(ok, ".png"), SETTINGS).image.shape == (100, 200, 3)
+    assert decode_panorama(codecs.encode_image(ok, ".png"), LIMITS).image.shape == (100, 200, 3)
     assert error_of(codecs.encode_image(np.zeros((250, 500, 3), np.uint8), ".png")) == (
         413,
         "image_too_large",
@@ -57,16 +59,15 @@ def test_limits_and_aspect():
         422,
         "not_equirectangular",
     )
-    assert error_of(b"x" * 2_000_001) == (413, "upload_too_large")
     assert error_of(b"") == (422, "empty_upload")
 
 
 def test_notes_report_every_change():
     rgba = np.zeros((100, 200, 4), np.uint8)
-    decoded = decode_upload(codecs.encode_image(rgba, ".png"), SETTINGS)
+    decoded = decode_panorama(codecs.encode_image(rgba, ".png"), LIMITS)
     assert decoded.image.shape == (100, 200, 3) and decoded.notes == ["alpha channel dropped"]
     wide = np.zeros((100, 201), np.uint16)
-    decoded = decode_upload(codecs.encode_image(wide, ".png"), SETTINGS)
+    decoded = decode_panorama(codecs.encode_image(wide, ".png"), LIMITS)
     assert decoded.image.shape == (100, 200) and decoded.image.dtype == np.uint16
     assert decoded.notes == ["resized from 201x100 to 200x100 to be exactly 2:1"]
     assert (decoded.width, decoded.height) == (201, 100)

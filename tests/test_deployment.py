@@ -17,7 +17,7 @@ from tests.test_readme import readme_commands
 
 def test_committed_openapi_matches_the_app():
     committed = json.loads((ROOT / "openapi" / "openapi.json").read_text())
-    assert committed == schema(), "regenerate: python -m service.openapi > openapi/openapi.json"
+    assert committed == schema(), "regenerate: python -m service.api.openapi > openapi/openapi.json"
     paths = set(committed["paths"])
     assert {
         "/upright",

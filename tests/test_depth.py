@@ -119,7 +119,7 @@ def test_pipeline_derotated_depth_has_no_value_between_the_two_sides():
     tilted_depth = resample.rotate_depth(depth_up, sphere.align_rotation(v).T)
     image = np.zeros((*depth_up.shape, 3), np.uint8)
     oracle = OracleDepth(depth_up)  # the aligned view of the tilted scene is the upright one
-    result = run_pipeline(image, None, oracle, threshold_deg=14, upright=v)
+    result = run_pipeline(image, v, oracle, threshold_deg=14)
     assert result.applied and result.derotated
     values = result.depth[result.depth > 0]
     between = (values > 2.0 + 1e-4) & (values < 6.0 - 1e-4)
@@ -133,15 +133,15 @@ def test_pipeline_threshold_and_keep_aligned_options():
     image = np.zeros((128, 256, 3), np.uint8)
     oracle = OracleDepth(depth_up)
     small_tilt = sphere.pitch_roll_to_vector(5.0, 3.0)
-    result = run_pipeline(image, None, oracle, threshold_deg=14, upright=small_tilt)
+    result = run_pipeline(image, small_tilt, oracle, threshold_deg=14)
     assert not result.applied and result.aligned_image is image
     np.testing.assert_allclose(result.tilt_deg, sphere.tilt_deg(small_tilt))
     big = sphere.pitch_roll_to_vector(40.0, 0.0)
-    kept = run_pipeline(image, None, oracle, threshold_deg=14, upright=big, derotate=False)
+    kept = run_pipeline(image, big, oracle, threshold_deg=14, derotate=False)
     assert kept.applied and not kept.derotated
     # kept in the aligned frame: the aligned view of this tilted scene is the upright scene
     assert np.mean(np.isclose(kept.depth, depth_up)) > 0.99
-    derotated = run_pipeline(image, None, oracle, threshold_deg=14, upright=big)
+    derotated = run_pipeline(image, big, oracle, threshold_deg=14)
     tilted = resample.rotate_depth(depth_up, sphere.align_rotation(big).T)  # the input's own frame
     assert np.mean(np.isclose(derotated.depth, tilted)) > 0.97
     near_kept, near_derotated = kept.depth == 2.0, derotated.depth == 2.0

@@ -1,11 +1,10 @@
-"""Tests of the rotation core against closed-form ground truth (CONVENTIONS.md)."""
+"""Tests of the rotation core against closed-form ground truth (docs/conventions.md)."""
 
 from __future__ import annotations
 
 import math
 import os
 
-import cv2
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -466,15 +465,17 @@ def test_perspective_view_samples_the_panorama():
         assert np.abs(view - want).max() < 2.0  # bilinear over ~1.4 degree pixels
 
 
-def test_image_threads_change_the_threads_not_the_result():
-    image = np.random.default_rng(5).integers(0, 256, (128, 256, 3), dtype=np.uint8)
+def test_threads_change_the_threads_not_the_result():
+    image = np.random.default_rng(5).integers(0, 256, (512, 1024, 3), dtype=np.uint8)
+    depth = (1.0 + image[..., 0]).astype(np.float32)
     turn = sphere.align_rotation(sphere.pitch_roll_to_vector(30.0, -50.0))
-    everything = resample.rotate(image, turn)
-    try:
-        resample.set_image_threads(1)
-        assert cv2.getNumThreads() == 1
-        np.testing.assert_array_equal(resample.rotate(image, turn), everything)
-    finally:
-        resample.set_image_threads(0)
-    assert cv2.getNumThreads() == min(os.cpu_count() or 1, 8)
-    np.testing.assert_array_equal(resample.rotate(image, turn), everything)
+    alone = resample.rotate(image, turn)
+    depth_alone = resample.rotate_depth(depth, turn)
+    for threads in (2, 3, 0):
+        np.testing.assert_array_equal(resample.rotate(image, turn, threads=threads), alone)
+        np.testing.assert_array_equal(
+            resample.rotate_depth(depth, turn, threads=threads), depth_alone
+        )
+    assert resample.resolve_threads(0) == min(os.cpu_count() or 1, 8)
+    with pytest.raises(ValueError, match="threads"):
+        resample.rotate(image, turn, threads=-1)

@@ -37,13 +37,21 @@ def tilted_jpeg(room: np.ndarray, v: np.ndarray) -> bytes:
     return codecs.encode_image(resample.rotate(room, sphere.align_rotation(v).T), ".jpg")
 
 
-def png_header_only(width: int, height: int) -> bytes:
-    """A PNG signature and IHDR claiming a size, with no pixel data."""
-    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-    chunk = b"IHDR" + ihdr
-    return (
-        b"\x89PNG\r\n\x1a\n" + struct.pack(">I", 13) + chunk + struct.pack(">I", zlib.crc32(chunk))
+def png_declaring(width: int, height: int, pixels: bool = True) -> bytes:
+    """A PNG that declares a size: a signature and IHDR, then (``pixels``) a tiny IDAT that
+    decompresses to far less than the size needs, and IEND (a decompression bomb's shape)."""
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (
+            struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+        )
+
+    head = b"\x89PNG\r\n\x1a\n" + chunk(
+        b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
     )
+    if not pixels:
+        return head
+    return head + chunk(b"IDAT", zlib.compress(b"\x00" * 64)) + chunk(b"IEND", b"")
 
 
 @pytest.mark.parametrize("pitch_roll", [(0.0, 0.0), (30.0, -20.0), (-45.0, 120.0)])
@@ -124,8 +132,8 @@ def test_alpha_dropped_and_one_pixel_slack_are_reported(client, room):
     [
         (b"definitely not an image", 415, "unsupported_format"),
         (b"", 422, "empty_upload"),
-        (png_header_only(20000, 10000), 413, "image_too_large"),
-        (png_header_only(1024, 512), 422, "corrupt_image"),
+        (png_declaring(20000, 10000), 413, "image_too_large"),
+        (png_declaring(1024, 512, pixels=False), 422, "corrupt_image"),
         (b"\xff\xd8\xff\xe0\x00\x10JFIF\x00", 422, "corrupt_image"),
     ],
     ids=["garbage", "empty", "huge-header", "no-pixels", "truncated-jpeg"],
@@ -181,6 +189,29 @@ def test_server_survives_and_reports(client, room):
     assert models["vectorup"]["output"]["kind"] == "unit_vector"
     assert models["anglesup"]["output"]["kind"] == "polar_azimuth_deg"
     assert models["depth"]["output"]["kind"] == "depth" and models["depth"]["input"]["width"] == 512
+
+
+@pytest.mark.slow
+def test_metrics_of_several_workers_add_up():
+    """With ``--workers 2`` every worker counts into one place: /metrics, whichever worker
+    answers it, reports the requests of both."""
+    with running_server(workers=2) as url:
+
+        async def calls() -> list[int]:
+            async def one() -> int:  # a connection of its own, so both workers get some
+                async with httpx.AsyncClient(base_url=url, timeout=30) as http:
+                    return (await http.get("/healthz")).status_code
+
+            return await asyncio.gather(*[one() for _ in range(20)])
+
+        assert asyncio.run(calls()) == [200] * 20
+        text = httpx.get(f"{url}/metrics", timeout=30).text
+        line = next(
+            x
+            for x in text.splitlines()
+            if x.startswith('upright360_requests_total{path="/healthz",status="200"}')
+        )
+        assert float(line.split()[-1]) == 20
 
 
 @pytest.mark.slow

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
-from service.cli.progress import progress
 from service.synthetic import generate
 
 
@@ -38,7 +38,7 @@ def build_depth_cache(
         shape = (count, height, 2 * height)
         rgb = np.lib.format.open_memmap(directory / "rgb.npy", "w+", np.uint8, (*shape, 3))
         depth = np.lib.format.open_memmap(directory / "depth.npy", "w+", np.float32, shape)
-        for i in progress(range(count), label=f"rendering {directory.name}"):
+        for i in tqdm(range(count), desc=f"rendering {directory.name}"):
             scene = generate(first_seed + i, height=height, kind=kind)
             rgb[i], depth[i] = scene.rgb, scene.depth
         rgb.flush()

@@ -26,8 +26,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
-from service.cli.progress import progress
 from service.evaluation import conditions, poses
 from service.evaluation.datasets import RealPanorama
 from service.io import pixels
@@ -78,7 +78,7 @@ def build_pose_cache(
     )
     rng = np.random.default_rng(seed)
     names = []
-    for index, (name, load) in enumerate(progress(sources, label=label)):
+    for index, (name, load) in enumerate(tqdm(sources, desc=label)):
         upright = load()
         for k in range(poses_per_source):
             condition = random_condition(rng, condition_share)
@@ -129,7 +129,7 @@ def build_bank(
     bank = np.lib.format.open_memmap(
         path, mode="w+", dtype=np.uint8, shape=(len(sources), height, 2 * height, 3)
     )
-    for index, (_, load) in enumerate(progress(sources, label=label)):
+    for index, (_, load) in enumerate(tqdm(sources, desc=label)):
         bank[index] = pixels.resize_image(load(), (height, 2 * height))
     bank.flush()
     done.write_text(json.dumps([name for name, _ in sources]))

@@ -1,4 +1,8 @@
-"""API errors: an HTTP status, a stable machine-readable code and a human message."""
+"""API errors: an HTTP status, a stable machine-readable code and a human message.
+
+The domain raises ``service.errors.InputError`` with a code; ``INPUT_STATUS`` is the one place
+where a code gets its HTTP status. Every error body is ``{"error": {"code", "message"}}``.
+"""
 
 from __future__ import annotations
 
@@ -6,9 +10,21 @@ from fastapi import Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
+from service.errors import InputError
+
+INPUT_STATUS = {
+    "upload_too_large": 413,
+    "image_too_large": 413,
+    "unsupported_format": 415,
+    "empty_upload": 422,
+    "not_equirectangular": 422,
+    "corrupt_image": 422,
+    "invalid_upright": 422,
+}
+
 
 class ApiError(Exception):
-    """Raised anywhere below the routes; rendered as ``{"error": {"code", "message"}}``."""
+    """An answer other than success that only the API knows (busy, not ready)."""
 
     def __init__(
         self, status: int, code: str, message: str, headers: dict[str, str] | None = None
@@ -25,6 +41,11 @@ def error_body(code: str, message: str) -> dict:
 async def api_error_handler(_: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, ApiError)
     return JSONResponse(error_body(exc.code, exc.message), exc.status, headers=exc.headers)
+
+
+async def input_error_handler(_: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, InputError)
+    return JSONResponse(error_body(exc.code, exc.message), INPUT_STATUS.get(exc.code, 422))
 
 
 async def validation_error_handler(_: Request, exc: Exception) -> JSONResponse:

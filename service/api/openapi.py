@@ -1,4 +1,4 @@
-"""Write the app's OpenAPI schema: ``python -m service.openapi > openapi/openapi.json``.
+"""Write the app's OpenAPI schema: ``python -m service.api.openapi > openapi/openapi.json``.
 
 The committed ``openapi/openapi.json`` is the contract; a test fails when the app drifts.
 """

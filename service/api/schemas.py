@@ -1,4 +1,4 @@
-"""Pydantic schemas of the HTTP API (vectors: unit, CONVENTIONS.md frame; angles: degrees)."""
+"""Pydantic schemas of the HTTP API (vectors: unit, docs/conventions.md frame; angles: degrees)."""
 
 from __future__ import annotations
 

@@ -7,10 +7,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import AliasChoices, Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
+from service.io.decode import DecodeLimits
+from service.pipeline.depth import DEFAULT_THRESHOLD_DEG
+from service.pipeline.engine import ModelNames
 
 
 class Settings(BaseSettings):
@@ -61,4 +64,19 @@ class Settings(BaseSettings):
     inference_workers: int = Field(3, description="requests computed at the same time")
     max_queue: int = Field(16, description="requests waiting beyond the workers before 503")
     retry_after_s: int = Field(2, description="Retry-After of a 503 when the queue is full")
-    default_threshold_deg: float = Field(14.0, description="psi: no rotation below this tilt")
+    default_threshold_deg: float = Field(
+        DEFAULT_THRESHOLD_DEG, description="psi: no rotation below this tilt"
+    )
+    prometheus_multiproc_dir: Path | None = Field(
+        None,
+        validation_alias=AliasChoices("PROMETHEUS_MULTIPROC_DIR"),
+        description="set by 'upright360 serve --workers N': where the workers' metrics meet",
+    )
+
+    def model_names(self) -> ModelNames:
+        """The manifests behind the API's model choices."""
+        return ModelNames(self.upright_model, self.angles_model, self.depth_model)
+
+    def decode_limits(self) -> DecodeLimits:
+        """The largest image decoded, from ``max_width`` and ``max_height``."""
+        return DecodeLimits(self.max_width, self.max_height)

@@ -1,10 +1,11 @@
 """``upright360 upright|depth|pipeline FILES/DIRS``: many panoramas, in-process or via a server.
 
 For every input ``NAME.ext`` the command writes into ``--out``:
-``NAME.json`` (the vector and the rest of the answer), ``NAME.aligned.jpg`` (upright with
-``--aligned``, pipeline), ``NAME.depth.exr`` (float32 metres, channel Y) and ``NAME.depth.png``
-(colour preview) for depth and pipeline, and with ``--ply`` a coloured point cloud in metres
-(``camera``: the input's frame; ``gravity``: the aligned frame, z up).
+``NAME.json`` (the API's JSON answer, without the base64 images), ``NAME.aligned.jpg``
+(upright with ``--aligned``, pipeline), ``NAME.depth.exr`` (float32 metres, channel Y) and
+``NAME.depth.png`` (colour preview) for depth and pipeline, and with ``--ply`` a coloured point
+cloud in metres (``camera``: the input's frame; ``gravity``: the aligned frame, z up). In
+process, the same engine and response builder as the HTTP service answer.
 """
 
 from __future__ import annotations
@@ -12,23 +13,28 @@ from __future__ import annotations
 import argparse
 import base64
 import json
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from service.api.client import UprightClient
+from service.api.responses import pipeline_response, upright_response
 from service.api.settings import Settings
-from service.cli.progress import progress
-from service.geometry import resample, sphere
-from service.geometry.vanishing import refinement_fields
-from service.inference.depth import DepthEstimator
-from service.inference.upright import UprightEstimator, vector_summary
+from service.geometry import pointcloud
 from service.io import codecs
-from service.io.decode import decode_upload
+from service.io.decode import decode_panorama
 from service.io.pixels import to_rgb8
-from service.pipeline.depth import run_pipeline
-from service.pipeline.upright import estimate_upright
+from service.pipeline.depth import DEFAULT_THRESHOLD_DEG
+from service.pipeline.engine import (
+    UPRIGHT_CHOICES,
+    Engine,
+    PipelineOptions,
+    UprightOptions,
+    parse_upright_vector,
+)
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
 
@@ -47,78 +53,38 @@ def input_files(items: list[str]) -> list[Path]:
     return out
 
 
-def write_ply(path: Path, depth: np.ndarray, rgb: np.ndarray, frame: np.ndarray, step: int) -> int:
-    """Binary PLY of points depth * direction (rotated by ``frame``), coloured; returns count."""
-    directions = sphere.equirect_directions(*depth.shape)[::step, ::step] @ frame.T
-    d = depth[::step, ::step]
-    colours = rgb[::step, ::step]
-    valid = d > 0
-    points = (directions[valid] * d[valid][:, None]).astype("<f4")
-    colour = colours[valid].astype(np.uint8)
-    header = (
-        "ply\nformat binary_little_endian 1.0\n"
-        f"element vertex {len(points)}\n"
-        "property float x\nproperty float y\nproperty float z\n"
-        "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n"
-    )
-    record = np.empty(len(points), dtype=[("p", "<f4", 3), ("c", "u1", 3)])
-    record["p"], record["c"] = points, colour
-    path.write_bytes(header.encode("ascii") + record.tobytes())
-    return len(points)
-
-
 class LocalRunner:
-    """The models in this process (loaded once)."""
+    """The engine in this process (models loaded once)."""
 
     def __init__(self, args: argparse.Namespace) -> None:
-        settings = Settings()
-        name = settings.upright_model if args.model == "vectorup" else settings.angles_model
-        self.upright = UprightEstimator.from_models_dir(settings.models_dir, name)
-        self.depth = (
-            DepthEstimator.from_models_dir(settings.models_dir, settings.depth_model)
-            if args.command in ("depth", "pipeline")
-            else None
+        self.settings = Settings()
+        self.engine = Engine.load(
+            self.settings.models_dir,
+            self.settings.model_names(),
+            image_threads=0,
+            with_depth=args.command in ("depth", "pipeline"),
         )
-        self.settings = settings
 
     def run(self, args: argparse.Namespace, path: Path) -> Iterator[tuple[str, object]]:
-        decoded = decode_upload(path.read_bytes(), self.settings)
+        start = time.perf_counter()
+        decoded = decode_panorama(path.read_bytes(), self.settings.decode_limits())
+        decode_ms = (time.perf_counter() - start) * 1000.0
         image = decoded.image
+        options = UprightOptions(args.model, not args.no_augment, not args.no_refine)
         if args.command == "upright":
-            result = estimate_upright(image, self.upright, not args.no_augment, not args.no_refine)
-            yield (
-                "json",
-                {
-                    **_vector_json(result.vector, result.estimate.model, decoded.notes),
-                    **refinement_fields(result.refinement),
-                    "confidence": result.confidence,
-                },
-            )
+            result = self.engine.estimate_upright(image, options)
+            yield "json", upright_response(decoded, result, decode_ms).model_dump()
             if args.aligned:
-                yield "aligned", resample.rotate(image, sphere.align_rotation(result.vector))
+                yield "aligned", self.engine.align(image, result.vector)
         elif args.command == "depth":
-            yield "depth", self.depth.predict(image).depth
+            yield "depth", self.engine.estimate_depth(image).depth
         else:
-            result = run_pipeline(
-                image,
-                self.upright,
-                self.depth,
-                args.threshold,
-                not args.no_derotate,
-                _parse_upright(args.upright),
-                not args.no_augment,
-                not args.no_refine,
+            pipeline = PipelineOptions(
+                options, args.threshold, not args.no_derotate, parse_upright_vector(args.upright)
             )
-            model = result.upright.estimate.model if result.upright else "caller"
-            yield (
-                "json",
-                {
-                    **_vector_json(result.vector, model, decoded.notes),
-                    **refinement_fields(result.upright.refinement if result.upright else None),
-                    "applied": result.applied,
-                    "derotated": result.derotated,
-                },
-            )
+            result = self.engine.run_pipeline(image, pipeline)
+            body = pipeline_response(decoded, result, args.threshold, decode_ms, "jpeg", None, None)
+            yield "json", body.model_dump(exclude={"aligned_image", "depth"})
             yield "aligned", result.aligned_image
             yield "depth", result.depth
             in_aligned_frame = result.applied and not result.derotated
@@ -127,7 +93,7 @@ class LocalRunner:
 
 
 class RemoteRunner:
-    """A running server, through ``service.client``."""
+    """A running server, through ``service.api.client``."""
 
     def __init__(self, args: argparse.Namespace) -> None:
         self.client = UprightClient(args.url)
@@ -163,14 +129,6 @@ class RemoteRunner:
             yield "ply", (np.array(result.upright), depth, colours, in_aligned_frame)
 
 
-def _vector_json(v: np.ndarray, model: str, notes: list[str]) -> dict:
-    return {**vector_summary(v), "model": model, "notes": notes}
-
-
-def _parse_upright(text: str | None) -> np.ndarray | None:
-    return None if text is None else sphere.as_unit_vector([float(x) for x in text.split(",")])
-
-
 def run(args: argparse.Namespace) -> int:
     """Process every input; a failing file is reported and the others go on."""
     files = input_files(args.inputs)
@@ -178,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     runner = RemoteRunner(args) if args.url else LocalRunner(args)
     failures = 0
-    for path in progress(files, label=args.command):
+    for path in tqdm(files, desc=args.command):
         try:
             for kind, value in runner.run(args, path):
                 _write(out, path.stem, kind, value, args)
@@ -199,24 +157,9 @@ def _write(out: Path, stem: str, kind: str, value: object, args: argparse.Namesp
         codecs.write_image(out / f"{stem}.depth.png", codecs.depth_preview(value))
     elif kind == "ply" and args.ply:
         v, depth, colours, in_aligned_frame = value
-        write_ply(
-            out / f"{stem}.ply",
-            depth,
-            to_rgb8(colours),
-            _ply_frame(v, in_aligned_frame, args.ply),
-            args.ply_step,
-        )
-
-
-def _ply_frame(v: np.ndarray, in_aligned_frame: bool, wanted: str) -> np.ndarray:
-    """Rotation from the frame the depth is in to the wanted one (camera, or gravity: z up).
-
-    Camera-frame points p map to gravity-aligned Q(v) p; aligned-frame points to Q(v)^T p.
-    """
-    q = sphere.align_rotation(v)
-    if in_aligned_frame:
-        return np.eye(3) if wanted == "gravity" else q.T
-    return q if wanted == "gravity" else np.eye(3)
+        frame = pointcloud.point_frame(v, in_aligned_frame, args.ply)
+        ply = pointcloud.encode_ply(depth, to_rgb8(colours), frame, args.ply_step)
+        (out / f"{stem}.ply").write_bytes(ply)
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
@@ -230,13 +173,15 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         p.add_argument("inputs", nargs="+", help="image files or folders")
         p.add_argument("--out", default="upright360-out")
         p.add_argument("--url", default=None, help="use a running server instead of local models")
-        p.add_argument("--model", choices=["vectorup", "anglesup"], default="vectorup")
+        p.add_argument("--model", choices=UPRIGHT_CHOICES, default="vectorup")
         p.add_argument("--no-augment", action="store_true", help="no test-time augmentation")
         p.add_argument("--no-refine", action="store_true", help="no vanishing-point refinement")
         if name == "upright":
             p.add_argument("--aligned", action="store_true", help="also write the aligned image")
         if name == "pipeline":
-            p.add_argument("--threshold", type=float, default=14.0, help="psi in degrees")
+            p.add_argument(
+                "--threshold", type=float, default=DEFAULT_THRESHOLD_DEG, help="psi in degrees"
+            )
             p.add_argument("--no-derotate", action="store_true", help="keep the aligned depth")
             p.add_argument("--upright", default=None, help="a known up vector x,y,z (an IMU)")
             p.add_argument("--ply", choices=["camera", "gravity"], default=None)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import tempfile
 from collections.abc import Sequence
 
 from service.cli import batch
@@ -27,7 +29,8 @@ def _rotate(args: argparse.Namespace) -> int:
     matrix = q if args.align is not None else q.T
     out_hw = (args.height, 2 * args.height) if args.height else None
     codecs.write_image(
-        args.output, resample.rotate(image, matrix, out_hw, interpolation=args.interpolation)
+        args.output,
+        resample.rotate(image, matrix, out_hw, interpolation=args.interpolation, threads=0),
     )
     print(f"wrote {args.output} (tilt {sphere.tilt_deg(v):.2f} deg)")
     return 0
@@ -71,15 +74,20 @@ def _add_rotate(sub: argparse._SubParsersAction) -> None:
 
 
 def _serve(args: argparse.Namespace) -> int:
+    """Run uvicorn; with several workers, their metrics meet in a fresh folder
+    (``PROMETHEUS_MULTIPROC_DIR``, prometheus_client's multiprocess mode)."""
     import uvicorn
 
-    uvicorn.run(
-        "service.api.app:create_app",
-        factory=True,
-        host=args.host,
-        port=args.port,
-        workers=args.workers,
-    )
+    with tempfile.TemporaryDirectory(prefix="upright360-metrics-") as metrics_dir:
+        if args.workers > 1:
+            os.environ["PROMETHEUS_MULTIPROC_DIR"] = metrics_dir
+        uvicorn.run(
+            "service.api.app:create_app",
+            factory=True,
+            host=args.host,
+            port=args.port,
+            workers=args.workers,
+        )
     return 0
 
 

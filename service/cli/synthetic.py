@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from service.cli.progress import progress
+from tqdm import tqdm
+
 from service.synthetic import KINDS, generate, save
 
 
@@ -26,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     _, height = args.size
-    for i in progress(range(args.count), label="synth"):
+    for i in tqdm(range(args.count), desc="synth"):
         save(generate(args.seed + i, height, args.kind), out, f"{i:05d}")
     print(f"wrote {args.count} scenes to {out}")
     return 0

@@ -17,17 +17,15 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
-from service.cli.progress import progress
 from service.evaluation import plots, poses
 from service.evaluation.depth_metrics import METRIC_NAMES, image_metrics
 from service.evaluation.upright import PITCH_EDGES, ROLL_EDGES, cell_medians
 from service.geometry import resample, sphere
-from service.inference.depth import DepthEstimator
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
-from service.inference.upright import UprightEstimator
 from service.io import codecs
-from service.pipeline.depth import run_pipeline
+from service.pipeline.engine import Engine, ModelNames, PipelineOptions, UprightOptions
 from service.synthetic import generate
 
 ROWS = (
@@ -61,17 +59,14 @@ def rgbd_samples(args: argparse.Namespace) -> Iterator[tuple[str, np.ndarray, np
 def evaluate(args: argparse.Namespace) -> dict:
     """Every row of Table I for every sample, plus per-sample tilt/pitch/roll for the figures."""
     models = Path(args.models)
-    depth = DepthEstimator.from_models_dir(models, "depth", args.threads)
-    upright = {
-        "vectorup": UprightEstimator.from_models_dir(models, args.upright_model, args.threads),
-        "anglesup": UprightEstimator.from_models_dir(models, "upright-angles", args.threads),
-    }
+    names = ModelNames(vectorup=args.upright_model)
+    engine = Engine.load(models, names, args.threads, args.threads)
     rng = np.random.default_rng(args.seed)
     per_row = {k: [] for k in range(len(ROWS))}
     angles = []
     samples = list(rgbd_samples(args)) if args.data else rgbd_samples(args)
     total = len(samples) if args.data else args.scenes
-    for _, rgb, gt in progress(samples, total=total, label="eval-depth"):
+    for _, rgb, gt in tqdm(samples, total=total, desc="eval-depth"):
         pitch, roll = rng.uniform(-90, 90), rng.uniform(-180, 180)
         v = sphere.pitch_roll_to_vector(pitch, roll)
         tilt_to_v = sphere.align_rotation(v).T  # I_v(d) = I(Q(v) d)
@@ -83,11 +78,14 @@ def evaluate(args: argparse.Namespace) -> dict:
         for k, (_, orientation, model, psi) in enumerate(ROWS):
             image, truth = inputs[orientation]
             if model is None:
-                pred = depth.predict(image).depth
+                pred = engine.estimate_depth(image).depth
             elif model == "truth":  # what rotating and de-rotating alone cost
-                pred = run_pipeline(image, None, depth, threshold_deg=psi, upright=v).depth
+                pred = engine.run_pipeline(
+                    image, PipelineOptions(threshold_deg=psi, vector=v)
+                ).depth
             else:
-                pred = run_pipeline(image, upright[model], depth, threshold_deg=psi).depth
+                options = PipelineOptions(UprightOptions(model), psi)
+                pred = engine.run_pipeline(image, options).depth
             per_row[k].append(image_metrics(pred, truth, args.max_depth))
     return {"rows": per_row, "angles": np.array(angles)}
 

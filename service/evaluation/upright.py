@@ -16,14 +16,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
-from service.cli.progress import progress
 from service.evaluation import plots, poses
 from service.evaluation.datasets import real_panoramas, split_real
 from service.geometry import sphere
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
 from service.inference.upright import UprightEstimator
-from service.pipeline.upright import estimate_upright
+from service.pipeline.engine import Engine, UprightOptions
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
 PITCH_EDGES = np.linspace(-90, 90, 13)  # 15 degree cells
@@ -114,19 +114,25 @@ def cell_medians(errors: np.ndarray, pitch_roll: np.ndarray) -> np.ndarray:
     return grid
 
 
-def image_paths(folder: Path, split: str) -> list[tuple[Path, str]]:
-    """(image, kind) of ``folder``; with ``split`` validation/train, the SOURCES.tsv split of
-    it with its indoor/outdoor kinds (kind "all" otherwise)."""
+def image_paths(folders: list[Path], split: str) -> list[tuple[Path, str]]:
+    """(image, kind) of the ``folders``; with ``split`` validation/train, the SOURCES.tsv
+    split of them (``datasets.split_real``) with their indoor/outdoor kinds (kind "all"
+    otherwise)."""
     if split == "all":
-        files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        files = [
+            p
+            for folder in folders
+            for p in sorted(folder.iterdir())
+            if p.suffix.lower() in IMAGE_SUFFIXES
+        ]
         return [(p, "all") for p in files]
-    train, val = split_real(real_panoramas(folder))
+    train, val = split_real(real_panoramas(*folders))
     return [(p.path, p.kind) for p in (val if split == "validation" else train)]
 
 
 def evaluate(args: argparse.Namespace) -> dict:
     """Run every variant on every tilted image; returns the summaries (and writes figures)."""
-    paths = image_paths(Path(args.images), args.split)
+    paths = image_paths([Path(folder) for folder in args.images], args.split)
     if not paths:
         raise ValueError(f"no images found in {args.images} (split {args.split})")
     variants = [VARIANTS[name] for name in args.variants]
@@ -134,13 +140,14 @@ def evaluate(args: argparse.Namespace) -> dict:
         v.model: UprightEstimator.from_models_dir(args.models, v.model, args.threads)
         for v in variants
     }
+    engine = Engine(estimators)  # the service's engine, with the manifests' names as choices
     lattice = poses.dealt_poses(args.poses, len(paths), args.seed)
     truth, kinds, names = [], [], []
     errors = {v.label: [] for v in variants}
     model_errors = {v.label: [] for v in variants if v.refine}
     jobs = [(i, k) for i in range(len(paths)) for k in range(args.poses)]
     current: tuple[int, np.ndarray] | None = None
-    for i, k in progress(jobs, label="eval-upright"):
+    for i, k in tqdm(jobs, desc="eval-upright"):
         if current is None or current[0] != i:
             current = (i, poses.load_rgb_panorama(paths[i][0]))
         v = lattice[i, k]
@@ -163,9 +170,8 @@ def evaluate(args: argparse.Namespace) -> dict:
             vector = estimates[key]
             if variant.refine:  # as the service does; lines from the full-size tilted image
                 model_errors[variant.label].append(sphere.angular_error_deg(vector, v))
-                vector = estimate_upright(
-                    tilted, model, variant.augment, model_input=small[model.input_hw]
-                ).vector
+                options = UprightOptions(variant.model, variant.augment, refine=True)
+                vector = engine.estimate_upright(tilted, options, small[model.input_hw]).vector
             errors[variant.label].append(sphere.angular_error_deg(vector, v))
     truth_arr, kinds_arr = np.array(truth), np.array(kinds)
     results = {
@@ -253,12 +259,12 @@ def format_table(results: dict) -> str:
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register ``eval-upright`` on the CLI."""
     p = sub.add_parser("eval-upright", help="upright accuracy on tilted copies of a folder")
-    p.add_argument("--images", required=True, help="folder of upright panoramas")
+    p.add_argument("--images", nargs="+", required=True, help="folders of upright panoramas")
     p.add_argument(
         "--split",
         choices=["all", "validation", "train"],
         default="all",
-        help="with a SOURCES.tsv in the folder: evaluate only that split",
+        help="with a SOURCES.tsv in each folder: evaluate only that split",
     )
     p.add_argument("--poses", type=int, default=112, help="poses per image")
     p.add_argument(

@@ -21,8 +21,6 @@ import numpy as np
 from service.geometry.sphere import check_rotation, latitudes, longitudes
 
 Interpolation = Literal["nearest", "bilinear", "bicubic", "lanczos"]
-
-
 SUPPORTED_DTYPES = (np.dtype(np.uint8), np.dtype(np.uint16), np.dtype(np.float32))
 
 
@@ -32,44 +30,29 @@ _CV2_INTERPOLATION = {
     "bicubic": cv2.INTER_CUBIC,
     "lanczos": cv2.INTER_LANCZOS4,
 }
-
-
-# Source pixels each side of a sample that an interpolation kernel reads.
 KERNEL_REACH = {"nearest": 1, "bilinear": 1, "bicubic": 2, "lanczos": 4}
-
-
+"""Source pixels each side of a sample that an interpolation kernel reads."""
 _YAW_TOLERANCE = 1e-9
-
-
-_MAP_CHUNK_PIXELS = 1 << 19  # rows per task sized so that temporaries stay in cache
-
-
+_MAP_CHUNK_PIXELS = 1 << 19  # pixels per block, sized so that temporaries stay in cache
 _INT16_LIMIT = 32767  # cv2's fixed-point maps hold int16 pixel coordinates
 
 
-def _all_cores() -> int:
-    return max(1, min(os.cpu_count() or 1, 8))
+def resolve_threads(threads: int) -> int:
+    """Threads for one resampling call: ``threads``, or with 0 all cores (up to 8)."""
+    if threads < 0:
+        raise ValueError(f"threads must be >= 0. Got {threads}.")
+    return threads or max(1, min(os.cpu_count() or 1, 8))
 
 
-_map_threads = _all_cores()
-
-
-_map_pool = ThreadPoolExecutor(max_workers=_map_threads, thread_name_prefix="upright360-map")
-
-
-def set_image_threads(count: int) -> None:
-    """Threads that one resampling call (and OpenCV inside it) may use; 0: all cores, up to 8.
-
-    The default is all cores, the fastest for one image at a time. A server that already
-    computes several requests at once gains nothing from more and sets 1.
-    """
-    global _map_threads, _map_pool
-    count = count or _all_cores()
-    if count != _map_threads:
-        _map_pool.shutdown(wait=True)
-        _map_threads = count
-        _map_pool = ThreadPoolExecutor(max_workers=count, thread_name_prefix="upright360-map")
-    cv2.setNumThreads(count)
+def _for_each_block(
+    fill: Callable[[slice], object], blocks: list[slice], threads: int
+) -> list[object]:
+    """``fill(block)`` for every block, on ``threads`` threads made for this call (NumPy and
+    OpenCV release the GIL); in this thread when one is enough."""
+    if threads <= 1 or len(blocks) <= 1:
+        return [fill(block) for block in blocks]
+    with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="upright360-map") as pool:
+        return list(pool.map(fill, blocks))
 
 
 def check_equirect(image: np.ndarray, name: str = "image") -> None:
@@ -166,10 +149,11 @@ def _map_rows(
     return map_u, map_v
 
 
-def _row_blocks(out_hw: tuple[int, int]) -> list[slice]:
-    """Output row blocks for the thread pool, sized so that their temporaries stay in cache."""
+def _row_blocks(out_hw: tuple[int, int], threads: int) -> list[slice]:
+    """Output row blocks, at least one per thread, sized so that their temporaries stay in
+    cache."""
     out_h, out_w = out_hw
-    count = min(out_h, max(_map_threads, out_h * out_w // _MAP_CHUNK_PIXELS))
+    count = min(out_h, max(threads, out_h * out_w // _MAP_CHUNK_PIXELS))
     bounds = np.linspace(0, out_h, count + 1).astype(int)
     return [slice(a, b) for a, b in itertools.pairwise(bounds) if b > a]
 
@@ -179,16 +163,20 @@ def sampling_map(
     in_hw: tuple[int, int],
     out_hw: tuple[int, int],
     pad: int = 0,
+    threads: int = 1,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Source (column, row) of every output pixel of out(d) = I(R^T d), float32 (H_out, W_out).
 
     Coordinates are in pixels of the source padded by ``pad`` (see ``pad_for_sampling``).
-    Blocks of rows are computed on a thread pool (NumPy releases the GIL).
+    Blocks of rows are computed on ``threads`` threads (0: all cores).
     """
     q = check_rotation(rotation).T
     phi = latitudes(out_hw[0])
-    blocks = _row_blocks(out_hw)
-    parts = list(_map_pool.map(lambda rows: _map_rows(q, phi[rows], in_hw, out_hw[1], pad), blocks))
+    threads = resolve_threads(threads)
+    blocks = _row_blocks(out_hw, threads)
+    parts = _for_each_block(
+        lambda rows: _map_rows(q, phi[rows], in_hw, out_hw[1], pad), blocks, threads
+    )
     return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
 
@@ -214,9 +202,10 @@ def _sample_blocks(
     out: np.ndarray,
     pad: int,
     sample: Callable[[tuple[np.ndarray, np.ndarray]], np.ndarray],
+    threads: int,
 ) -> np.ndarray:
-    """Fill ``out`` block of rows by block of rows on the thread pool: ``sample(maps)`` gets
-    the block's float32 source (column, row) maps while they are still in cache, so the
+    """Fill ``out`` block of rows by block of rows on ``threads`` threads: ``sample(maps)``
+    gets the block's float32 source (column, row) maps while they are still in cache, so the
     full-size map is never materialised."""
     q = rotation.T
     out_hw = out.shape[:2]
@@ -225,7 +214,8 @@ def _sample_blocks(
     def fill(rows: slice) -> None:
         out[rows] = sample(_map_rows(q, phi[rows], in_hw, out_hw[1], pad))
 
-    list(_map_pool.map(fill, _row_blocks(out_hw)))
+    threads = resolve_threads(threads)
+    _for_each_block(fill, _row_blocks(out_hw, threads), threads)
     return out
 
 
@@ -236,6 +226,7 @@ def _rotate_blocks(
     out_hw: tuple[int, int],
     pad: int,
     flag: int,
+    threads: int,
 ) -> np.ndarray:
     """Map and remap ``padded`` block by block (``_sample_blocks``)."""
     # cv2 quantises float maps to 1/32 pixel for integer images anyway; doing it per block
@@ -248,7 +239,7 @@ def _rotate_blocks(
         return remap(padded, maps, flag)
 
     out = np.empty((*out_hw, *padded.shape[2:]), padded.dtype)
-    return _sample_blocks(rotation, in_hw, out, pad, sample)
+    return _sample_blocks(rotation, in_hw, out, pad, sample, threads)
 
 
 def rotate(
@@ -256,6 +247,7 @@ def rotate(
     rotation: np.ndarray,
     out_hw: tuple[int, int] | None = None,
     interpolation: Interpolation = "bilinear",
+    threads: int = 1,
 ) -> np.ndarray:
     """Rotate an equirectangular image: out(d) = image(R^T d) for every output direction d.
 
@@ -263,7 +255,8 @@ def rotate(
     and channels, size ``out_hw`` = (H_out, W_out) (default: the input's). Longitude wraps and
     samples across a pole continue on the opposite meridian. A rotation about z by a multiple
     of 2*pi/W with an unchanged size is an exact column shift. Bicubic and Lanczos results of
-    float images are clipped to the input's range (the kernels overshoot).
+    float images are clipped to the input's range (the kernels overshoot). ``threads``: for
+    this call (0: all cores); the result does not depend on it.
     """
     check_equirect(image)
     rotation = check_rotation(rotation)
@@ -281,6 +274,7 @@ def rotate(
         (out_h, out_w),
         pad,
         flag,
+        threads,
     )
     if image.dtype == np.float32 and interpolation in ("bicubic", "lanczos"):
         np.clip(out, image.min(), image.max(), out=out)
@@ -292,6 +286,7 @@ def rotate_depth(
     rotation: np.ndarray,
     out_hw: tuple[int, int] | None = None,
     max_relative_step: float = 0.05,
+    threads: int = 1,
 ) -> np.ndarray:
     """Depth-safe rotation of a depth map (H, 2H) float32, metres along the ray, 0 = invalid.
 
@@ -299,7 +294,7 @@ def rotate_depth(
     surface (max/min <= 1 + ``max_relative_step``), and the nearest source value otherwise. So
     no value is ever interpolated across a depth edge (no flying pixels), invalid pixels never
     bleed into valid ones, and a yaw by whole columns is an exact shift. Depth values are moved
-    between pixels, never changed by the rotation itself.
+    between pixels, never changed by the rotation itself. ``threads`` as in ``rotate``.
     """
     check_equirect(depth, "depth")
     if depth.ndim == 3:
@@ -331,4 +326,5 @@ def rotate_depth(
         linear = remap(padded, maps, cv2.INTER_LINEAR)
         return np.where(smooth, linear, remap(padded, maps, cv2.INTER_NEAREST))
 
-    return _sample_blocks(rotation, depth.shape, np.empty((out_h, out_w), np.float32), 1, sample)
+    out = np.empty((out_h, out_w), np.float32)
+    return _sample_blocks(rotation, depth.shape, out, 1, sample, threads)

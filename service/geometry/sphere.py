@@ -1,4 +1,4 @@
-"""The rotation core: sphere conventions and equirectangular resampling.
+"""Sphere conventions: pixels, directions, up vectors, rotations and angles.
 
 This module is the only place where the conventions of ``docs/conventions.md`` are written
 down; every other module imports them from here.
@@ -179,8 +179,6 @@ def column_shift_rotation(shift: int, width: int) -> np.ndarray:
 
 
 MIRROR = np.diag([1.0, -1.0, 1.0])
-
-
 """Left-right mirror of an image (``I[:, ::-1]``) in direction space: (x, y, z) -> (x, -y, z).
 
 An up vector v of I becomes ``MIRROR @ v`` in the mirrored image (a reflection, not a rotation).

@@ -6,7 +6,7 @@ vector, so the line segments of the panorama pin it down to a fraction of a degr
 
 1. ``detect_segments``: the panorama (shrunk to at most ``MAX_HEIGHT`` rows so that the cost
    does not grow with the input) is sampled into pinhole views by the rotation core
-   (``rotation.perspective_view``); OpenCV's line segment detector finds segments in each, and
+   (``perspective.perspective_view``); OpenCV's line segment detector finds segments in each, and
    each segment's endpoints become unit directions d1, d2 in the panorama's frame. A segment
    is its great circle's unit normal n = (d1 x d2) / |d1 x d2|, weighted by its angular length.
 2. ``refine_upright``: a vertical segment has n . v = 0. Segments with |n . v0| < sin(gate)
@@ -42,7 +42,7 @@ through ``service.pipeline.refine_estimate``, which searches a wider gate when t
 nothing, shows every answer to the CNN, and lets the CNN choose among the axes of the room
 frame (``room_axes``) when it is far off or upside down.
 
-Frame and units: the rotation core's (``service/rotation.py``, ``CONVENTIONS.md``); vectors
+Frame and units: the rotation core's (``docs/conventions.md``); vectors
 are unit 3-vectors in the input panorama's frame, angles are degrees unless a name says
 radians.
 """
@@ -57,7 +57,7 @@ import cv2
 import numpy as np
 
 from service.geometry import perspective, resample, sphere
-from service.io.pixels import to_rgb8
+from service.io import pixels
 
 MAX_HEIGHT = 512  # panoramas are shrunk to at most 1024 x 512 before the views are sampled
 VIEW_SIZE = 216  # pixels, width = height of each view (1.9 pixels per degree at its centre)
@@ -157,7 +157,7 @@ def refinement_fields(refinement: Refinement | None) -> dict[str, bool | int | s
 
 
 def view_rotations() -> list[np.ndarray]:
-    """Rotations (see ``rotation.perspective_pixel_to_direction``) of the default views: eight
+    """Rotations (see ``perspective.perspective_pixel_to_direction``) of the default views: eight
     around the horizon every 45 degrees, one straight up and one straight down."""
     views = [sphere.yaw_matrix(k * math.pi / 4.0) for k in range(8)]
     views.append(sphere.axis_angle_matrix(np.array([0.0, 1.0, 0.0]), -math.pi / 2.0))  # up
@@ -178,7 +178,7 @@ def _view_maps(in_hw: tuple[int, int], size: int, fov_deg: float) -> list[tuple]
 def _grey(image: np.ndarray) -> np.ndarray:
     """uint8 grey panorama of at most ``MAX_HEIGHT`` rows (area interpolation when shrinking)."""
     resample.check_equirect(image)
-    grey = cv2.cvtColor(to_rgb8(image), cv2.COLOR_RGB2GRAY)
+    grey = cv2.cvtColor(pixels.to_rgb8(image), cv2.COLOR_RGB2GRAY)
     if grey.shape[0] > MAX_HEIGHT:
         grey = cv2.resize(grey, (2 * MAX_HEIGHT, MAX_HEIGHT), interpolation=cv2.INTER_AREA)
     return grey

@@ -92,10 +92,12 @@ class DepthEstimator:
 
 
 def resample_depth(
-    depth: np.ndarray, rotation_matrix: np.ndarray, out_hw: tuple[int, int]
+    depth: np.ndarray, rotation_matrix: np.ndarray, out_hw: tuple[int, int], threads: int = 1
 ) -> np.ndarray:
-    """out(d) = depth(R^T d) at ``out_hw``, depth-safe; the model's 2:1 output is made 2:1 first."""
+    """out(d) = depth(R^T d) at ``out_hw``, depth-safe (``resample.rotate_depth``); the model's
+    output is made 2:1 first."""
     height, width = depth.shape
     if width != 2 * height:
         depth = pixels.resize_image(depth, (height, 2 * height))
-    return resample.rotate_depth(np.ascontiguousarray(depth, np.float32), rotation_matrix, out_hw)
+    depth = np.ascontiguousarray(depth, np.float32)
+    return resample.rotate_depth(depth, rotation_matrix, out_hw, threads=threads)

@@ -9,7 +9,7 @@ manifest, not changing code. Fields::
      "output": {"name": "...", "kind": "...", ...},      # task-specific, see below
      "model_card": "UPRIGHT_MODEL_CARD.md"}
 
-Upright output kinds: ``unit_vector`` (N, 3) in the frame of CONVENTIONS.md, or
+Upright output kinds: ``unit_vector`` (N, 3) in the frame of docs/conventions.md, or
 ``polar_azimuth_deg`` (N, 2): polar angle from +z in [0, 180), azimuth in [0, 360) measured
 from +x towards +y. Depth output kinds: ``depth`` (metres along the ray, or relative),
 ``inverse_depth``, ``disparity``; ``metric`` true/false; ``valid_range`` [min, max].

@@ -8,7 +8,7 @@ azimuths 45 degrees apart, each also turned by 90 degrees about that horizon dir
 views: the CNN is most accurate near the horizon, and each view is a genuinely different
 rotation); the *exact views* (the paper's) are 4 column shifts (exact yaw
 rotations) x 2 left-right mirrors, ``sphere.column_shift_rotation`` and ``sphere.MIRROR``.
-Vectors are unit length in the frame of CONVENTIONS.md; angles in degrees.
+Vectors are unit length in the frame of docs/conventions.md; angles in degrees.
 """
 
 from __future__ import annotations
@@ -58,17 +58,6 @@ def agreement_confidence(angle_deg: float) -> float:
     """Confidence in [0, 1] for an angle between estimates that should agree: 1 at 0 degrees,
     0.5 at 5 degrees, falling as 1 / (1 + (angle / 5)^2)."""
     return float(1.0 / (1.0 + (angle_deg / 5.0) ** 2))
-
-
-def vector_summary(v: np.ndarray) -> dict[str, float | list[float]]:
-    """``upright`` [x, y, z], ``tilt_deg``, ``pitch_deg``, ``roll_deg`` of a unit up vector."""
-    pitch, roll = sphere.vector_to_pitch_roll(v)
-    return {
-        "upright": [float(x) for x in v],
-        "tilt_deg": sphere.tilt_deg(v),
-        "pitch_deg": pitch,
-        "roll_deg": roll,
-    }
 
 
 def polar_azimuth_to_vector(angles_deg: np.ndarray) -> np.ndarray:

@@ -1,0 +1,4 @@
+"""Bytes and pixels: image and depth codecs, upload headers and decoding, pixel formats.
+
+Knows nothing of the sphere or the models. May import only ``service.errors``.
+"""

@@ -1,6 +1,6 @@
 """Reading and writing panoramas and depth maps in the project's file formats.
 
-Depth (CONVENTIONS.md): OpenEXR, float32, one channel named ``Y``, metres along the ray, ZIP
+Depth (docs/conventions.md): OpenEXR, float32, one channel named ``Y``, metres along the ray, ZIP
 compression, 0 = invalid, never NaN/inf in a file we write; 16-bit PNG depth is millimetres
 (0 = invalid). Colour images are read with their bit depth and channel count kept; channel
 order is RGB(A) everywhere in this project (OpenCV's BGR stays inside this module).

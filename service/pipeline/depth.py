@@ -16,8 +16,10 @@ import numpy as np
 
 from service.geometry import resample, sphere
 from service.inference.depth import DepthEstimator, resample_depth
-from service.inference.upright import UprightEstimator
-from service.pipeline.upright import UprightResult, estimate_upright
+from service.pipeline.upright import UprightResult
+
+DEFAULT_THRESHOLD_DEG = 14.0
+"""psi, degrees: below this tilt the panorama is not rotated (the paper's hybrid rule)."""
 
 
 @dataclass
@@ -51,32 +53,26 @@ class PipelineResult:
 
 def run_pipeline(
     image: np.ndarray,
-    upright_model: UprightEstimator | None,
+    v: np.ndarray,
     depth_model: DepthEstimator,
-    threshold_deg: float = 14.0,
+    threshold_deg: float = DEFAULT_THRESHOLD_DEG,
     derotate: bool = True,
-    upright: np.ndarray | None = None,
-    augment: bool = True,
-    refine: bool = True,
+    upright: UprightResult | None = None,
+    threads: int = 1,
 ) -> PipelineResult:
-    """Run the pipeline on an H x 2H panorama; ``upright`` (a caller's vector) skips f_u."""
-    timings: dict[str, float] = {}
-    result = None
-    if upright is None:
-        if upright_model is None:
-            raise ValueError("an upright model or a caller's upright vector is needed")
-        result = estimate_upright(image, upright_model, augment, refine)
-        v = result.vector
-        timings["upright"] = result.estimate.inference_ms
-        timings["refine"] = result.refine_ms
-    else:
-        v = sphere.as_unit_vector(upright)
+    """Align an H x 2H panorama with its up vector ``v``, estimate depth, and de-rotate it.
+
+    ``upright``: the estimate behind ``v`` (None for a caller's vector), carried into the
+    result with its timings. ``threads``: for the full-size resampling (``resample.rotate``).
+    """
+    timings = dict(upright.timings_ms) if upright else {}
+    v = sphere.as_unit_vector(v)
     tilt = sphere.tilt_deg(v)
     applied = tilt >= threshold_deg
     q = sphere.align_rotation(v) if applied else np.eye(3)
 
     start = time.perf_counter()
-    aligned = resample.rotate(image, q) if applied else image
+    aligned = resample.rotate(image, q, threads=threads) if applied else image
     timings["align"] = (time.perf_counter() - start) * 1000.0
     prediction = depth_model.predict_model_size(aligned)
     small = prediction.depth
@@ -85,14 +81,14 @@ def run_pipeline(
     start = time.perf_counter()
     # D(d) = D_aligned(Q d) = rotate(D_aligned, Q^T): one depth-safe resampling from model size
     derotated = applied and derotate
-    depth = resample_depth(small, q.T if derotated else np.eye(3), image.shape[:2])
+    depth = resample_depth(small, q.T if derotated else np.eye(3), image.shape[:2], threads)
     timings["derotate"] = (time.perf_counter() - start) * 1000.0
     return PipelineResult(
         vector=v,
         tilt_deg=tilt,
         applied=applied,
         derotated=derotated,
-        upright=result,
+        upright=upright,
         aligned_image=aligned,
         model_depth=small,
         depth=depth,

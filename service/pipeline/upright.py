@@ -10,8 +10,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from concurrent.futures import Executor
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -25,8 +25,8 @@ from service.geometry.vanishing import (
     room_axes,
 )
 from service.inference.upright import UprightEstimate, UprightEstimator, agreement_confidence
+from service.io import pixels
 
-_line_pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="upright360-lines")
 WIDE_GATE_DEG = 45.0  # the search radius of ``refine_estimate`` when the usual gate finds nothing
 CHECKED_CORRECTION_DEG = 20.0  # larger corrections of the CNN's vector are checked by the CNN
 UPRIGHT_CHECK_DEG = 45.0  # ... which must see the aligned image nearer upright than horizontal
@@ -40,14 +40,15 @@ class UprightResult:
     ``estimate``: the CNN's estimate behind ``vector``: the exact views' one that the lines
     refined, or else the horizon views' one (``estimate_upright``). ``confidence``: the
     model's alone when nothing refined the vector (None without augmentation), else both
-    sources (``combined_confidence``).
+    sources (``combined_confidence``). ``timings_ms``: ``upright`` (the CNN's passes) and
+    ``refine`` (the refinement after the line detection), milliseconds.
     """
 
     vector: np.ndarray
     estimate: UprightEstimate
     refinement: Refinement | None
     confidence: float | None
-    refine_ms: float
+    timings_ms: dict[str, float] = field(default_factory=dict)
 
 
 def combined_confidence(model: float | None, lines: float, correction_deg: float) -> float:
@@ -181,6 +182,7 @@ def estimate_upright(
     augment: bool = True,
     refine: bool = True,
     model_input: np.ndarray | None = None,
+    line_pool: Executor | None = None,
 ) -> UprightResult:
     """f_u(I): the CNN's up vector (with TTA), sharpened by vanishing points when ``refine``.
 
@@ -188,28 +190,31 @@ def estimate_upright(
     mirrors): less accurate on average than the horizon views, but less often far off, and
     the search needs its vertical within its gate. When they refine nothing, the answer is
     the horizon views' estimate (without ``refine`` too); ``estimate.inference_ms`` then
-    counts both. The line segments do not depend on the CNN's answer, so they are detected
-    on another thread while the CNN runs; ``refine_ms`` is the time ``refine_estimate`` took.
-    ``model_input``: ``image`` at the model's input size, if the caller has it already.
+    counts both. The line segments do not depend on the CNN's answer: with a ``line_pool``
+    they are detected on one of its threads while the CNN runs. ``model_input``: ``image``
+    at the model's input size, if the caller has it already.
     """
     if model_input is None:
         model_input = model.model_input(image)  # resized once, for the CNN's estimates and checks
     if not refine:
         estimate = model.estimate(model_input, augment=augment)
-        return UprightResult(estimate.vector, estimate, None, estimate.confidence, 0.0)
-    segments = _line_pool.submit(detect_segments, image)
+        timings = {"upright": estimate.inference_ms, "refine": 0.0}
+        return UprightResult(estimate.vector, estimate, None, estimate.confidence, timings)
+    rgb = pixels.to_rgb8(image)
+    found = line_pool.submit(detect_segments, rgb) if line_pool else None
     prior = model.estimate(model_input, augment=augment, exact_views=True)
+    segments = found.result() if found else detect_segments(rgb)
     start = time.perf_counter()
-    refinement = refine_estimate(image, prior.vector, model, segments.result(), model_input)
-    refine_ms = (time.perf_counter() - start) * 1000.0
+    refinement = refine_estimate(rgb, prior.vector, model, segments, model_input)
+    timings = {"upright": prior.inference_ms, "refine": (time.perf_counter() - start) * 1000.0}
     if not refinement.refined:
         answer = prior
         if augment:  # the horizon views answer; the time counts both view sets
             horizon = model.estimate(model_input)
-            total_ms = prior.inference_ms + horizon.inference_ms
-            answer = dataclasses.replace(horizon, inference_ms=total_ms)
-        return UprightResult(answer.vector, answer, refinement, answer.confidence, refine_ms)
+            timings["upright"] += horizon.inference_ms
+            answer = dataclasses.replace(horizon, inference_ms=timings["upright"])
+        return UprightResult(answer.vector, answer, refinement, answer.confidence, timings)
     confidence = combined_confidence(
         prior.confidence, refinement.confidence, refinement.correction_deg
     )
-    return UprightResult(refinement.vector, prior, refinement, confidence, refine_ms)
+    return UprightResult(refinement.vector, prior, refinement, confidence, timings)

@@ -5,7 +5,8 @@ pixel centre in closed form (``raycast.py``, the rotation core's pixel conventio
 (``textures.py``) and lights it (``shading.py``). Scenes are upright: their up vector is
 (0, 0, 1). Depth is float32 metres along each ray, 0 where invalid (the sky). A tilted
 version, I_v(d) = I_up(Q(v) d), is made with the rotation core (``tilt``).
-Everything is deterministic given the seed and independent of the resolution.
+Everything is deterministic given the seed and independent of the resolution. May import
+``service.geometry`` and ``service.io``.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Closed-form, vectorised ray casting of a ``Scene`` on an equirectangular grid.
 
 The ray of pixel (row r, column u) starts at the camera and has the direction of the rotation
-core (``service.rotation``): ``d = cos(phi_r) * h(lam_u) + sin(phi_r) * z`` with
+core (``service.geometry.sphere``): ``d = cos(phi_r) * h(lam_u) + sin(phi_r) * z`` with
 ``h(lam) = lonlat_to_direction(lam, 0)`` horizontal and ``lonlat_to_direction(0, phi)`` giving
 ``(cos phi, 0, sin phi)``. Rays are parametrised by their *horizontal* distance ``s``: the point
 is ``camera + s * (h_x, h_y, tan phi)``. A vertical wall or prism side is then hit at an ``s``

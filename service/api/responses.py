@@ -1,0 +1,130 @@
+"""One response builder: a pipeline result becomes the API's JSON, for HTTP and the CLI alike.
+
+Vectors are unit, in the frame of ``docs/conventions.md``; angles in degrees; timings in
+milliseconds. Binary results travel base64 inside JSON (``EncodedImage``) or as parts of a
+``multipart/mixed`` body.
+"""
+
+from __future__ import annotations
+
+import base64
+import secrets
+
+import numpy as np
+
+from service.api.schemas import EncodedImage, InputInfo, PipelineResponse, UprightResponse
+from service.geometry import sphere
+from service.geometry.vanishing import Refinement
+from service.io import codecs
+from service.io.decode import DecodedImage
+from service.pipeline.depth import PipelineResult
+from service.pipeline.upright import UprightResult
+
+MEDIA_TYPES = {"jpeg": "image/jpeg", "png": "image/png"}
+EXTENSIONS = {"jpeg": ".jpg", "png": ".png"}
+EXR_MEDIA_TYPE = "image/x-exr"
+DEPTH_MEDIA_TYPES = {"exr": EXR_MEDIA_TYPE, "png16": "image/png", "npy": "application/x-npy"}
+
+
+def vector_fields(v: np.ndarray) -> dict[str, float | list]:
+    """``upright`` [x, y, z], ``tilt_deg``, ``pitch_deg``, ``roll_deg`` and ``rotation`` Q(v)
+    of a unit up vector."""
+    pitch, roll = sphere.vector_to_pitch_roll(v)
+    return {
+        "upright": [float(x) for x in v],
+        "tilt_deg": sphere.tilt_deg(v),
+        "pitch_deg": pitch,
+        "roll_deg": roll,
+        "rotation": sphere.align_rotation(v).tolist(),
+    }
+
+
+def refinement_fields(refinement: Refinement | None) -> dict[str, bool | int | str | None]:
+    """``refined``, ``inliers`` and ``refine_reason`` (no refinement, because it was off or
+    the caller gave the vector: False, 0, None)."""
+    return {
+        "refined": bool(refinement and refinement.refined),
+        "inliers": refinement.inliers if refinement else 0,
+        "refine_reason": refinement.reason if refinement else None,
+    }
+
+
+def input_info(decoded: DecodedImage) -> InputInfo:
+    """The upload as received, and what the service changed about it."""
+    return InputInfo(
+        width=decoded.width, height=decoded.height, format=decoded.format, notes=decoded.notes
+    )
+
+
+def upright_fields(
+    decoded: DecodedImage, v: np.ndarray, result: UprightResult | None, timings: dict
+) -> dict:
+    """The fields shared by /upright and /pipeline for an up vector (estimated or given)."""
+    estimate = result.estimate if result else None
+    return {
+        **vector_fields(v),
+        "confidence": result.confidence if result else None,
+        "spread_deg": estimate.spread_deg if estimate else None,
+        "flipped_suspect": estimate.flipped_suspect if estimate else False,
+        **refinement_fields(result.refinement if result else None),
+        "model": estimate.model if estimate else "caller",
+        "input": input_info(decoded),
+        "timings_ms": timings,
+    }
+
+
+def upright_response(
+    decoded: DecodedImage, result: UprightResult, decode_ms: float
+) -> UprightResponse:
+    """The /upright answer."""
+    timings = {"decode": decode_ms, **result.timings_ms}
+    return UprightResponse(**upright_fields(decoded, result.vector, result, timings))
+
+
+def encoded(media_type: str, shape: tuple[int, ...], data: bytes | None) -> EncodedImage:
+    """An ``EncodedImage``; ``data`` None leaves it empty (the bytes travel as a part)."""
+    payload = "" if data is None else base64.b64encode(data).decode("ascii")
+    return EncodedImage(media_type=media_type, width=shape[1], height=shape[0], data=payload)
+
+
+def pipeline_response(
+    decoded: DecodedImage,
+    result: PipelineResult,
+    threshold_deg: float,
+    decode_ms: float,
+    image_format: str,
+    aligned: bytes | None,
+    depth_exr: bytes | None,
+) -> PipelineResponse:
+    """The /pipeline answer; ``aligned`` and ``depth_exr`` None leave their ``data`` empty."""
+    return PipelineResponse(
+        **upright_fields(
+            decoded, result.vector, result.upright, {"decode": decode_ms, **result.timings_ms}
+        ),
+        applied=result.applied,
+        derotated=result.derotated,
+        threshold_deg=threshold_deg,
+        aligned_image=encoded(MEDIA_TYPES[image_format], result.aligned_image.shape, aligned),
+        depth=encoded(EXR_MEDIA_TYPE, result.depth.shape, depth_exr),
+    )
+
+
+def encode_depth(depth: np.ndarray, depth_format: str, mantissa_bits: int) -> bytes:
+    """Depth in metres as ``exr`` (``mantissa_bits`` kept), ``png16`` (mm) or ``npy``."""
+    if depth_format == "png16":
+        return codecs.encode_depth_png16(depth)
+    if depth_format == "npy":
+        return codecs.encode_depth_npy(depth)
+    return codecs.encode_depth_exr(depth, mantissa_bits)
+
+
+def multipart_body(parts: list[tuple[str, bytes]]) -> tuple[bytes, str]:
+    """A multipart/mixed body of (media type, bytes) parts; returns (body, content type)."""
+    boundary = "upright360-" + secrets.token_hex(12)
+    chunks = []
+    for media_type, data in parts:
+        chunks.append(f"--{boundary}\r\nContent-Type: {media_type}\r\n\r\n".encode())
+        chunks.append(data)
+        chunks.append(b"\r\n")
+    chunks.append(f"--{boundary}--\r\n".encode())
+    return b"".join(chunks), f"multipart/mixed; boundary={boundary}"

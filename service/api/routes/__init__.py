@@ -1,0 +1,5 @@
+"""The HTTP routes, one router per endpoint group: parse, call the engine, shape the answer."""
+
+from service.api.routes import depth, pipeline, system, upright
+
+ROUTERS = (system.router, upright.router, depth.router, pipeline.router)

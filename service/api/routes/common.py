@@ -1,0 +1,25 @@
+"""What the estimating routes share: the documented error answers and the timed decode."""
+
+from __future__ import annotations
+
+import time
+
+from service.api.schemas import ErrorResponse
+from service.io.decode import DecodedImage, DecodeLimits, decode_panorama
+
+ERROR_RESPONSES = {
+    status: {"model": ErrorResponse, "description": text}
+    for status, text in {
+        413: "upload or image too large",
+        415: "unsupported image format",
+        422: "corrupt image, not 2:1, or invalid option",
+        503: "busy (Retry-After) or not ready",
+    }.items()
+}
+
+
+def timed_decode(data: bytes, limits: DecodeLimits) -> tuple[DecodedImage, float]:
+    """``decode_panorama`` and the milliseconds it took."""
+    start = time.perf_counter()
+    decoded = decode_panorama(data, limits)
+    return decoded, (time.perf_counter() - start) * 1000.0

@@ -1,0 +1,50 @@
+"""``POST /depth``: depth of a panorama as given (no alignment)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, File, Query, UploadFile
+from fastapi.responses import Response
+
+from service.api.resources import ResourcesDep
+from service.api.responses import DEPTH_MEDIA_TYPES, encode_depth
+from service.api.routes.common import ERROR_RESPONSES, timed_decode
+from service.api.uploads import read_upload
+
+router = APIRouter()
+
+
+@router.post(
+    "/depth",
+    response_class=Response,
+    responses={
+        **ERROR_RESPONSES,
+        200: {
+            "content": {media_type: {} for media_type in DEPTH_MEDIA_TYPES.values()},
+            "description": "depth of the image as given, input size",
+        },
+    },
+)
+async def depth(
+    resources: ResourcesDep,
+    image: UploadFile = File(description="equirectangular panorama, 2:1"),
+    depth_format: str = Query(
+        "exr",
+        alias="format",
+        pattern="^(exr|png16|npy)$",
+        description="exr (float32 m, channel Y), png16 (mm) or npy",
+    ),
+) -> Response:
+    """Depth of the panorama as given (no alignment), metres along the ray, input size."""
+    data = await read_upload(image, resources.settings.max_upload_bytes)
+
+    def work() -> Response:
+        decoded, _ = timed_decode(data, resources.settings.decode_limits())
+        prediction = resources.engine.estimate_depth(decoded.image)
+        resources.metrics.record_inference("depth", prediction.inference_ms / 1000)
+        body = encode_depth(prediction.depth, depth_format, resources.settings.exr_mantissa_bits)
+        headers = {"X-Depth-Unit": "metres along the ray; 0 = invalid"}
+        if decoded.notes:
+            headers["X-Input-Notes"] = "; ".join(decoded.notes)
+        return Response(body, media_type=DEPTH_MEDIA_TYPES[depth_format], headers=headers)
+
+    return await resources.pool.run(work)

@@ -1,0 +1,85 @@
+"""``POST /pipeline``: align, estimate depth, de-rotate (paper Eq. 2)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, File, Query, UploadFile
+from fastapi.responses import JSONResponse, Response
+
+from service.api.resources import ResourcesDep
+from service.api.responses import (
+    EXR_MEDIA_TYPE,
+    EXTENSIONS,
+    MEDIA_TYPES,
+    multipart_body,
+    pipeline_response,
+)
+from service.api.routes.common import ERROR_RESPONSES, timed_decode
+from service.api.schemas import ImageFormat, ModelChoice, PipelineResponse
+from service.api.uploads import read_upload
+from service.io import codecs
+from service.pipeline.engine import PipelineOptions, UprightOptions, parse_upright_vector
+
+router = APIRouter()
+
+
+@router.post(
+    "/pipeline",
+    response_model=PipelineResponse,
+    responses={
+        **ERROR_RESPONSES,
+        200: {
+            "content": {"multipart/mixed": {}},
+            "description": "JSON, or with output=multipart a multipart/mixed body of three "
+            "parts: this JSON without the base64 data, the aligned image, the depth EXR",
+        },
+    },
+)
+async def pipeline(
+    resources: ResourcesDep,
+    image: UploadFile = File(description="equirectangular panorama, 2:1"),
+    threshold_deg: float = Query(None, ge=0, le=180, description="psi (default: settings)"),
+    derotate: bool = Query(True, description="rotate the depth back onto the input"),
+    image_format: ImageFormat = Query("jpeg", description="format of the aligned image"),
+    upright: str | None = Query(None, description="the caller's up vector 'x,y,z' (an IMU)"),
+    model: ModelChoice = Query("vectorup"),
+    augment: bool = Query(True, description="test-time augmentation: 16 horizon views"),
+    refine: bool = Query(True, description="sharpen with vanishing points of line segments"),
+    output: str = Query("json", pattern="^(json|multipart)$"),
+) -> Response:
+    """Align, estimate depth, and de-rotate it: D = R^-1(f_d(R(I, f_u(I))), f_u(I))."""
+    data = await read_upload(image, resources.settings.max_upload_bytes)
+    settings = resources.settings
+    psi = settings.default_threshold_deg if threshold_deg is None else threshold_deg
+    options = PipelineOptions(
+        UprightOptions(model, augment, refine), psi, derotate, parse_upright_vector(upright)
+    )
+
+    def work() -> Response:
+        decoded, decode_ms = timed_decode(data, settings.decode_limits())
+        result = resources.engine.run_pipeline(decoded.image, options)
+        if result.upright is not None:
+            resources.metrics.record_inference(model, result.timings_ms["upright"] / 1000)
+        resources.metrics.record_inference("depth", result.timings_ms["depth"] / 1000)
+        aligned = codecs.encode_image(result.aligned_image, EXTENSIONS[image_format])
+        exr = codecs.encode_depth_exr(result.depth, settings.exr_mantissa_bits)
+        inline = output == "json"
+        body = pipeline_response(
+            decoded,
+            result,
+            psi,
+            decode_ms,
+            image_format,
+            aligned if inline else None,
+            exr if inline else None,
+        )
+        if inline:
+            return JSONResponse(body.model_dump())
+        parts = [
+            ("application/json", body.model_dump_json().encode()),
+            (MEDIA_TYPES[image_format], aligned),
+            (EXR_MEDIA_TYPE, exr),
+        ]
+        content, content_type = multipart_body(parts)
+        return Response(content, media_type=content_type)
+
+    return await resources.pool.run(work)

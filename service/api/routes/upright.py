@@ -1,0 +1,62 @@
+"""``POST /upright``: the up vector of a panorama, or the panorama aligned with it."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, File, Query, UploadFile
+from fastapi.responses import JSONResponse, Response
+
+from service.api.resources import ResourcesDep
+from service.api.responses import EXTENSIONS, MEDIA_TYPES, upright_response
+from service.api.routes.common import ERROR_RESPONSES, timed_decode
+from service.api.schemas import ImageFormat, ModelChoice, UprightResponse
+from service.api.uploads import read_upload
+from service.io import codecs
+from service.pipeline.engine import UprightOptions
+
+router = APIRouter()
+
+
+@router.post(
+    "/upright",
+    response_model=UprightResponse,
+    responses={
+        **ERROR_RESPONSES,
+        200: {
+            "content": {"image/jpeg": {}, "image/png": {}},
+            "description": "the JSON below, or the aligned image with output=image",
+        },
+    },
+)
+async def upright(
+    resources: ResourcesDep,
+    image: UploadFile = File(description="equirectangular panorama, 2:1"),
+    model: ModelChoice = Query("vectorup"),
+    augment: bool = Query(True, description="test-time augmentation: 16 horizon views"),
+    refine: bool = Query(True, description="sharpen with vanishing points of line segments"),
+    output: str = Query(
+        "json", pattern="^(json|image)$", description="json, or the aligned image itself"
+    ),
+    image_format: ImageFormat = Query("jpeg", description="format of output=image"),
+) -> Response:
+    """Estimate the upright vector; optionally return the gravity-aligned image."""
+    data = await read_upload(image, resources.settings.max_upload_bytes)
+    options = UprightOptions(model, augment, refine)
+
+    def work() -> Response:
+        decoded, decode_ms = timed_decode(data, resources.settings.decode_limits())
+        result = resources.engine.estimate_upright(decoded.image, options)
+        resources.metrics.record_inference(model, result.timings_ms["upright"] / 1000)
+        body = upright_response(decoded, result, decode_ms)
+        if output == "json":
+            return JSONResponse(body.model_dump())
+        aligned = resources.engine.align(decoded.image, result.vector)
+        return Response(
+            codecs.encode_image(aligned, EXTENSIONS[image_format]),
+            media_type=MEDIA_TYPES[image_format],
+            headers={
+                "X-Upright": ",".join(f"{x:.6f}" for x in result.vector),
+                "X-Tilt-Deg": f"{body.tilt_deg:.4f}",
+            },
+        )
+
+    return await resources.pool.run(work)

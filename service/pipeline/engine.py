@@ -1,0 +1,188 @@
+"""The engine: the loaded models and their thread pools; a decoded panorama and options in,
+one typed result with its own timings out.
+
+The HTTP routes, the command line (in-process and batch) and the evaluation commands all call
+it, so they cannot drift. Model choices are the API's names (``vectorup``, ``anglesup``),
+mapped to manifests once, here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from service.errors import InputError
+from service.geometry import resample, sphere
+from service.inference.depth import DepthEstimator, DepthPrediction
+from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
+from service.inference.upright import UprightEstimator
+from service.pipeline.depth import DEFAULT_THRESHOLD_DEG, PipelineResult, run_pipeline
+from service.pipeline.upright import UprightResult, estimate_upright
+
+UPRIGHT_CHOICES = ("vectorup", "anglesup")
+
+
+@dataclass(frozen=True)
+class ModelNames:
+    """Manifest names (files ``<name>.json`` in the models folder) behind each choice."""
+
+    vectorup: str = DEFAULT_UPRIGHT_MODEL
+    anglesup: str = "upright-angles"
+    depth: str = "depth"
+
+
+@dataclass(frozen=True)
+class UprightOptions:
+    """How to estimate the up vector: which model, test-time augmentation, the lines."""
+
+    model: str = "vectorup"
+    augment: bool = True
+    refine: bool = True
+
+
+@dataclass(frozen=True)
+class PipelineOptions:
+    """The depth pipeline's options; ``vector``: the caller's up vector (e.g. an IMU's),
+    which skips the estimate."""
+
+    upright: UprightOptions = field(default_factory=UprightOptions)
+    threshold_deg: float = DEFAULT_THRESHOLD_DEG
+    derotate: bool = True
+    vector: np.ndarray | None = None
+
+
+def parse_upright_vector(text: str | None) -> np.ndarray | None:
+    """A caller's up vector ``"x,y,z"`` (any length, normalised), or None;
+    ``InputError("invalid_upright")`` if malformed."""
+    if text is None:
+        return None
+    try:
+        return sphere.as_unit_vector([float(x) for x in text.split(",")])
+    except ValueError as exc:
+        raise InputError("invalid_upright", f"upright must be 'x,y,z': {exc}") from exc
+
+
+class Engine:
+    """Upright estimators by choice name, an optional depth model, and the threads they use.
+
+    ``image_threads``: threads of one full-size resampling (0: all cores). The line segments
+    are detected on the engine's own two threads while the CNN runs. ``close`` ends them.
+    """
+
+    def __init__(
+        self,
+        upright: Mapping[str, UprightEstimator],
+        depth: DepthEstimator | None = None,
+        image_threads: int = 1,
+    ) -> None:
+        self.upright = dict(upright)
+        self.depth = depth
+        self.image_threads = image_threads
+        self._line_pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="upright360-lines")
+
+    @classmethod
+    def load(
+        cls,
+        models_dir: str | Path = DEFAULT_MODELS_DIR,
+        names: ModelNames | None = None,
+        upright_threads: int = 1,
+        depth_threads: int = 1,
+        image_threads: int = 1,
+        with_depth: bool = True,
+    ) -> Engine:
+        """Load every model of ``names`` from ``models_dir``; ``ValueError`` naming the file
+        that is missing or unreadable."""
+        names = names or ModelNames()
+        upright = {
+            choice: UprightEstimator.from_models_dir(
+                models_dir, getattr(names, choice), upright_threads
+            )
+            for choice in UPRIGHT_CHOICES
+        }
+        depth = (
+            DepthEstimator.from_models_dir(models_dir, names.depth, depth_threads)
+            if with_depth
+            else None
+        )
+        return cls(upright, depth, image_threads)
+
+    def estimator(self, choice: str) -> UprightEstimator:
+        """The upright estimator behind a choice name; ``ValueError`` for an unknown one."""
+        if choice not in self.upright:
+            raise ValueError(f"model must be one of {sorted(self.upright)}. Got {choice!r}.")
+        return self.upright[choice]
+
+    def estimate_upright(
+        self,
+        image: np.ndarray,
+        options: UprightOptions | None = None,
+        model_input: np.ndarray | None = None,
+    ) -> UprightResult:
+        """f_u(I) of a decoded H x 2H panorama (``pipeline.upright.estimate_upright``);
+        ``model_input``: the image at the model's input size, if the caller has it."""
+        options = options or UprightOptions()
+        return estimate_upright(
+            image,
+            self.estimator(options.model),
+            options.augment,
+            options.refine,
+            model_input=model_input,
+            line_pool=self._line_pool,
+        )
+
+    def estimate_depth(self, image: np.ndarray) -> DepthPrediction:
+        """Depth of the panorama as given (no alignment), at its own size."""
+        return self._depth_model().predict(image)
+
+    def run_pipeline(
+        self, image: np.ndarray, options: PipelineOptions | None = None
+    ) -> PipelineResult:
+        """D = R^-1(f_d(R(I, f_u(I))), f_u(I)) (``pipeline.depth.run_pipeline``)."""
+        options = options or PipelineOptions()
+        depth_model = self._depth_model()
+        result = None
+        v = options.vector
+        if v is None:
+            result = self.estimate_upright(image, options.upright)
+            v = result.vector
+        return run_pipeline(
+            image,
+            v,
+            depth_model,
+            options.threshold_deg,
+            options.derotate,
+            result,
+            self.image_threads,
+        )
+
+    def align(self, image: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The panorama rotated so that its up vector ``v`` points up: rotate(I, Q(v))."""
+        return resample.rotate(image, sphere.align_rotation(v), threads=self.image_threads)
+
+    def warm_up(self) -> None:
+        """One small pass through every model (the first call of a session is slow)."""
+        blank = np.zeros((64, 128, 3), np.uint8)
+        for estimator in self.upright.values():
+            estimator.estimate(blank)
+        if self.depth is not None:
+            self.depth.predict(blank)
+
+    def manifests(self) -> dict[str, dict]:
+        """The loaded models' manifests by choice name (and ``depth``)."""
+        out = {name: e.manifest.to_json() for name, e in self.upright.items()}
+        if self.depth is not None:
+            out["depth"] = self.depth.manifest.to_json()
+        return out
+
+    def close(self) -> None:
+        """End the engine's threads (waits for work in progress)."""
+        self._line_pool.shutdown(wait=True)
+
+    def _depth_model(self) -> DepthEstimator:
+        if self.depth is None:
+            raise ValueError("this engine was loaded without a depth model")
+        return self.depth
