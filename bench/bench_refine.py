@@ -7,9 +7,9 @@ random direction, as a coarse CNN would give. Prints the refined error (median, 
 max), the share of accepted refinements, the prior's error, the refinement time per
 1024 x 512 input (median ms, single call, after one warm-up) and the fallbacks on outdoor
 scenes, a gradient and noise. The same rooms also go through the service's whole
-refinement (``pipeline.refine_estimate``: line detection, ``refine_upright``, and the check
-of its answer by the service's VectorUp on one aligned view, one ONNX Runtime thread): its
-error and time. Timings are only valid on an otherwise idle machine.
+refinement (``pipeline.upright.refine_estimate``: line detection, ``refine_upright``, and
+AxisUp's choice of the axis on the aligned views, one ONNX Runtime thread): its error and
+time. Timings are only valid on an otherwise idle machine.
 
     python bench/bench_refine.py --scenes 150
 """
@@ -26,7 +26,7 @@ import numpy as np
 from service import synthetic
 from service.geometry import resample, sphere
 from service.geometry.vanishing import detect_segments, refine_upright
-from service.inference.upright import UprightEstimator
+from service.inference.axis import AxisClassifier
 from service.pipeline.upright import refine_estimate
 
 
@@ -83,10 +83,10 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(2024)
 
-    model = UprightEstimator.from_models_dir(threads=1)
+    axis = AxisClassifier.from_models_dir(threads=1)
 
     def service_refinement(image: np.ndarray, v0: np.ndarray):
-        return refine_estimate(image, v0, model, detect_segments(image))
+        return refine_estimate(v0, detect_segments(image), axis, axis.model_input(image))[0]
 
     errors, prior_errors, accepted, times, rejected = [], [], [], [], []
     service_errors, service_times = [], []
@@ -130,7 +130,7 @@ def main() -> None:
         f"p90 {np.percentile(times, 90):.1f} ms"
     )
     print(
-        f"with the CNN's check ({model.manifest.name}): error median "
+        f"with AxisUp's choice ({axis.manifest.name}): error median "
         f"{np.median(service_errors):.3f}, p99 {np.percentile(service_errors, 99):.3f} deg; "
         f"time median {np.median(service_times):.1f} ms, "
         f"p90 {np.percentile(service_times, 90):.1f} ms"

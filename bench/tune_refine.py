@@ -16,13 +16,11 @@ pose each with pitch in [-90, 90] and roll in [-180, 180] as in eval-depth.
     python bench/tune_refine.py --images ../shared/data/panoramas --poses 20
     python bench/tune_refine.py --synthetic 100
 
-``--far-priors`` tests the service's whole refinement (``pipeline.refine_estimate``: the gate,
-the wide search and the CNN's check) against priors further off than the CNN usually is: the
-true vector turned by a random angle in 30-45 degrees (beyond the gate; the wide search
-should recover the vertical) and in 50-88 degrees (a horizontal room axis can then lie near
-the prior: corrections over 20 degrees onto it must be refused by the CNN's check, smaller
-ones are not checked and show up as "worse"). ``refine_estimate`` runs the same CNN on
-the candidate's aligned image.
+``--far-priors`` tests the service's whole refinement (``pipeline.upright.refine_estimate``:
+the gate, the wide search, the room frame and AxisUp's choice of its axis) against priors
+further off than the CNN usually is: the true vector turned by a random angle in 30-45
+degrees (beyond the gate; the wide search should recover the vertical) and in 50-88 degrees
+(a horizontal room axis can then lie near the prior: AxisUp must pick the true axis).
 
     python bench/tune_refine.py --synthetic 120 --far-priors
     python bench/tune_refine.py --images ../shared/data/panoramas --poses 8 --far-priors
@@ -40,6 +38,7 @@ from service.evaluation import poses
 from service.evaluation.upright import image_paths
 from service.geometry import sphere
 from service.geometry.vanishing import detect_segments, refine_upright
+from service.inference.axis import AxisClassifier
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
 from service.inference.upright import UprightEstimator
 from service.pipeline.upright import refine_estimate
@@ -78,10 +77,10 @@ def main() -> None:
     parser.add_argument("--far-priors", action="store_true", help="see the module docstring")
     args = parser.parse_args()
 
-    estimator = UprightEstimator.from_models_dir(Path(args.models), args.upright_model)
     if args.far_priors:
-        far_priors(args, estimator)
+        far_priors(args, AxisClassifier.from_models_dir(Path(args.models)))
         return
+    estimator = UprightEstimator.from_models_dir(Path(args.models), args.upright_model)
     # (truth, kind, exact views' vector: the lines' search centre, horizon views' vector: the
     # answer when they refine nothing, segments); the image is only needed for them
     samples = []
@@ -131,7 +130,7 @@ def turned(v: np.ndarray, angle_deg: float, rng: np.random.Generator) -> np.ndar
     return sphere.axis_angle_matrix(axis / np.linalg.norm(axis), np.radians(angle_deg)) @ v
 
 
-def far_priors(args: argparse.Namespace, estimator: UprightEstimator) -> None:
+def far_priors(args: argparse.Namespace, axis: AxisClassifier) -> None:
     """Per prior range: share under 5 degrees (with ``refine_upright``'s gate alone too), share
     worse than the prior by 2 degrees, share refined."""
     rng = np.random.default_rng(args.seed + 1)
@@ -141,7 +140,7 @@ def far_priors(args: argparse.Namespace, estimator: UprightEstimator) -> None:
         for low, high in FAR_PRIOR_RANGES_DEG:
             off = rng.uniform(low, high)
             prior = turned(truth, off, rng)
-            result = refine_estimate(tilted, prior, estimator, segments)
+            result, _ = refine_estimate(prior, segments, axis, axis.model_input(tilted))
             gated = refine_upright(None, prior, segments=segments).vector
             error = sphere.angular_error_deg(result.vector, truth)
             gated_error = sphere.angular_error_deg(gated, truth)

@@ -44,10 +44,10 @@ def main() -> None:
     v = sphere.pitch_roll_to_vector(args.pitch, args.roll)
     tilted = resample.rotate(image, sphere.align_rotation(v).T)
     if args.estimate == "model":
-        from service.inference.upright import UprightEstimator
-        from service.pipeline.upright import estimate_upright
+        from service.pipeline.engine import Engine
 
-        v_hat = estimate_upright(tilted, UprightEstimator.from_models_dir()).vector
+        engine = Engine.load(with_depth=False)
+        v_hat = engine.estimate_upright(tilted).vector
     else:
         v_hat = v
     aligned = resample.rotate(tilted, sphere.align_rotation(v_hat))

@@ -65,5 +65,5 @@ def test_unknown_paths_share_one_metrics_label(app_client):
 
 def test_models_lists_the_engines_manifests(app_client):
     models = app_client.get("/models").json()
-    assert set(models) == {"vectorup", "anglesup", "depth"}
+    assert set(models) == {"vectorup", "anglesup", "axis", "depth"}
     assert models["vectorup"]["name"] == "vectorup-int8"

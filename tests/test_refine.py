@@ -1,4 +1,4 @@
-"""Vanishing-point refinement of the up vector (``service.refine``) on synthetic panoramas."""
+"""Vanishing-point refinement of the up vector and the axis decision on synthetic panoramas."""
 
 from __future__ import annotations
 
@@ -24,11 +24,12 @@ from service.geometry.vanishing import (
     refine_upright,
     room_axes,
 )
+from service.inference.axis import UP_AXIS, AxisClassifier
 from service.inference.upright import UprightEstimator
 from service.pipeline.upright import (
     combined_confidence,
     estimate_upright,
-    frame_search,
+    frame_rotation,
     refine_estimate,
 )
 from tests.conftest import MODELS
@@ -377,6 +378,19 @@ def shipped_vectorup() -> UprightEstimator:
     return UprightEstimator.from_models_dir(MODELS, threads=1)
 
 
+@functools.cache
+def shipped_axisup() -> AxisClassifier:
+    """The AxisUp the service runs."""
+    return AxisClassifier.from_models_dir(MODELS, threads=1)
+
+
+def decide(image: np.ndarray, v0: np.ndarray, segments: LineSegments | None = None):
+    """``refine_estimate`` as the service calls it."""
+    segments = detect_segments(image) if segments is None else segments
+    axis = shipped_axisup()
+    return refine_estimate(v0, segments, axis, axis.model_input(image))
+
+
 def test_a_prior_beyond_the_gate_is_refined_through_the_room_frame():
     # the CNN 38 degrees off: outside refine_upright's 30-degree gate, inside the wide search
     v = TILTS[0]
@@ -384,16 +398,15 @@ def test_a_prior_beyond_the_gate_is_refined_through_the_room_frame():
     v0 = perturb(v, 38.0, towards=1.0)
     segments = detect_segments(image)
     assert not refine_upright(None, v0, segments=segments).refined
-    result = refine_estimate(image, v0, shipped_vectorup(), segments)
+    result, decision = decide(image, v0, segments)
     assert result.refined and sphere.angular_error_deg(result.vector, v) < 0.5
-    assert "the CNN sees the result" in result.reason
+    assert "AxisUp" in result.reason and decision.probability > 0.5
     assert result.manhattan_deg >= MIN_MANHATTAN_DEG
 
 
-def test_a_horizontal_room_axis_near_the_prior_gives_way_to_the_axis_the_cnn_sees_upright():
+def test_a_horizontal_room_axis_near_the_prior_gives_way_to_the_axis_axisup_sees_up():
     # the prior 35 degrees from a horizontal room axis (55 from the true vertical): the wide
-    # search finds that axis, the CNN, shown the image aligned with it, says "on its side",
-    # and among the six signed axes of the room frame it sees only the true one upright
+    # search finds that axis, and AxisUp, shown the room frame aligned, picks the true one
     v = TILTS[0]
     image = tilted_room(0)
     up_to_image = sphere.align_rotation(v).T
@@ -403,13 +416,13 @@ def test_a_horizontal_room_axis_near_the_prior_gives_way_to_the_axis_the_cnn_see
     segments = detect_segments(image)
     wide = refine_upright(None, v0, max_deviation_deg=45.0, segments=segments)
     assert wide.refined and sphere.angular_error_deg(wide.vector, horizontal_axis) < 1.0
-    result = refine_estimate(image, v0, shipped_vectorup(), segments)
+    result, _ = decide(image, v0, segments)
     assert result.refined and sphere.angular_error_deg(result.vector, v) < 0.5
     assert result.reason.startswith("room frame")
 
 
 @pytest.mark.parametrize("seed", [0, 2])
-def test_an_upside_down_prior_is_turned_over_by_the_room_frame(seed):
+def test_an_upside_down_prior_is_turned_over(seed):
     # a camera hanging from the ceiling, and a CNN that did not notice: 170 degrees off
     v = TILTS[seed]
     image = tilted_room(seed)
@@ -417,9 +430,8 @@ def test_an_upside_down_prior_is_turned_over_by_the_room_frame(seed):
     segments = detect_segments(image)
     inverted = refine_upright(None, v0, segments=segments)  # the sign follows the prior
     assert inverted.refined and sphere.angular_error_deg(inverted.vector, -v) < 0.5
-    result = refine_estimate(image, v0, shipped_vectorup(), segments)
+    result, _ = decide(image, v0, segments)
     assert result.refined and sphere.angular_error_deg(result.vector, v) < 0.5
-    assert result.reason.startswith("room frame")
 
 
 def test_room_axes_are_the_frame_of_the_room():
@@ -434,35 +446,31 @@ def test_room_axes_are_the_frame_of_the_room():
     longitudes = sorted(math.degrees(math.atan2(-u[1], u[0])) for u in upright)
     assert any(yaw_difference(lon, wall_yaw(1)) < 1.0 for lon in longitudes)
     assert max(abs(u[2]) for u in upright) < math.sin(math.radians(1.0))
+    rotation = frame_rotation(axes)
+    np.testing.assert_allclose(rotation @ axes[0], [0.0, 0.0, 1.0], atol=1e-9)
+    assert np.linalg.det(rotation) == pytest.approx(1.0)
 
 
 @pytest.mark.parametrize("name", ["constant", "noise", "clouds"])
-def test_frame_search_needs_a_room_frame(name):
+def test_without_lines_there_is_no_vertical_to_decide(name):
     image = lineless_images()[name]
-    assert (
-        frame_search(
-            image,
-            sphere.as_unit_vector([0.9, 0.1, -0.3]),
-            shipped_vectorup(),
-            detect_segments(image),
-        )
-        is None
-    )
+    result, decision = decide(image, sphere.as_unit_vector([0.9, 0.1, -0.3]))
+    assert not result.refined and decision is None
 
 
-def test_a_tiled_ground_is_a_frame_whose_upright_axis_the_cnn_picks():
+def test_a_tiled_ground_is_a_frame_whose_upright_axis_axisup_picks():
     # the tile grid's two line families and the ground's normal: refine_upright alone finds
-    # no vertical (3 distinct lines), the CNN sees only the ground's normal upright
+    # no vertical (3 distinct lines), AxisUp sees the ground's normal up
     image = lineless_images()["tiled ground"]
     v0 = sphere.as_unit_vector([0.9, 0.1, -0.3])  # 139 degrees off
-    result = frame_search(image, v0, shipped_vectorup(), detect_segments(image))
-    assert result is not None and sphere.angular_error_deg(result.vector, TILTS[1]) < 1.0
+    result, _ = decide(image, v0)
+    assert result.refined and sphere.angular_error_deg(result.vector, TILTS[1]) < 1.0
     assert "kept as found" in result.reason
 
 
-def test_refinement_is_shown_to_the_cnn():
-    # a vertical found near a prior the CNN would see on its side is not taken on trust:
-    # a horizontal axis refined from a prior 12 degrees from it is replaced by the true one
+def test_a_refinement_onto_a_horizontal_axis_is_shown_to_axisup():
+    # a vertical found near a prior that lies 12 degrees from a horizontal axis is not taken
+    # on trust: AxisUp sees that axis on its side, and the true one wins
     v = TILTS[3]
     image = tilted_room(3)
     up_to_image = sphere.align_rotation(v).T
@@ -472,23 +480,24 @@ def test_refinement_is_shown_to_the_cnn():
     segments = detect_segments(image)
     near = refine_upright(None, v0, segments=segments)
     assert near.refined and sphere.angular_error_deg(near.vector, horizontal_axis) < 1.0
-    model = shipped_vectorup()
-    result = refine_estimate(image, v0, model, segments)
+    result, _ = decide(image, v0, segments)
     assert result.refined and sphere.angular_error_deg(result.vector, v) < 0.5
     assert result.reason.startswith("room frame")
 
 
 def test_the_lines_refine_the_exact_views_and_line_free_scenes_get_the_horizon_views():
-    model = shipped_vectorup()
+    model, axis = shipped_vectorup(), shipped_axisup()
     bare = tilted(bare_outdoor(5), TILTS[2])  # ground and sky: nothing to refine
     small = model.model_input(bare)
-    result = estimate_upright(bare, model)
-    assert not result.refinement.refined
-    np.testing.assert_allclose(result.vector, model.estimate(small).vector, atol=1e-9)
+    result = estimate_upright(bare, model, axis)
+    assert not result.refinement.refined and result.axis is not None
+    horizon = model.estimate(small).vector
+    if result.axis.axis == UP_AXIS:  # AxisUp agrees with the horizon views: they answer
+        np.testing.assert_allclose(result.vector, horizon, atol=1e-9)
     exact = model.estimate(small, exact_views=True).vector
-    assert sphere.angular_error_deg(exact, result.vector) > 0.5  # the two view sets do differ
+    assert sphere.angular_error_deg(exact, horizon) > 0.5  # the two view sets do differ
     room = tilted_room(0)
-    result = estimate_upright(room, model)
+    result = estimate_upright(room, model, axis)
     assert result.refinement.refined
     prior = model.estimate(model.model_input(room), exact_views=True).vector
     np.testing.assert_allclose(result.estimate.vector, prior, atol=1e-9)

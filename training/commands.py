@@ -59,6 +59,11 @@ def add_train_upright(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lr-new", type=float, default=1e-2)
     p.add_argument("--lr-pretrained", type=float, default=1e-3)
     p.add_argument("--frozen-blocks", type=int, default=5)
+    p.add_argument(
+        "--init",
+        default=None,
+        help="start from the weights of this checkpoint (e.g. a VectorUp run's best.pt)",
+    )
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: all cores)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--seed", type=int, default=0)

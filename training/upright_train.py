@@ -158,6 +158,9 @@ def run(args: argparse.Namespace) -> int:
     model = UprightNet(
         args.kind, frozen_blocks=args.frozen_blocks, head=head, input_hw=args.input_size
     ).to(args.device)
+    if args.init and not (workdir / "last.pt").is_file():  # a resumed run has its own weights
+        start = torch.load(args.init, map_location=args.device, weights_only=False)
+        model.load_state_dict(start["model"])
     optimizer = torch.optim.SGD(
         model.parameter_groups(args.lr_new, args.lr_pretrained), momentum=0.9, nesterov=True
     )

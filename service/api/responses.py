@@ -65,7 +65,7 @@ def upright_fields(
         **vector_fields(v),
         "confidence": result.confidence if result else None,
         "spread_deg": estimate.spread_deg if estimate else None,
-        "flipped_suspect": estimate.flipped_suspect if estimate else False,
+        "flipped_suspect": result.flipped_suspect if result else False,
         **refinement_fields(result.refinement if result else None),
         "model": estimate.model if estimate else "caller",
         "input": input_info(decoded),

@@ -10,6 +10,7 @@ from pathlib import Path
 from pydantic import AliasChoices, Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from service.inference.axis import DEFAULT_AXIS_MODEL
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
 from service.io.decode import DecodeLimits
 from service.pipeline.depth import DEFAULT_THRESHOLD_DEG
@@ -27,6 +28,9 @@ class Settings(BaseSettings):
         description="VectorUp manifest name in models_dir (upright: the float model, slower)",
     )
     angles_model: str = Field("upright-angles", description="AnglesUp manifest name")
+    axis_model: str = Field(
+        DEFAULT_AXIS_MODEL, description="AxisUp manifest name (which signed axis is up)"
+    )
     depth_model: str = Field("depth", description="depth manifest name in models_dir")
     max_upload_bytes: int = Field(50_000_000, description="larger uploads get 413")
     max_width: int = Field(12000, description="wider images get 413 (read from the header)")
@@ -75,7 +79,7 @@ class Settings(BaseSettings):
 
     def model_names(self) -> ModelNames:
         """The manifests behind the API's model choices."""
-        return ModelNames(self.upright_model, self.angles_model, self.depth_model)
+        return ModelNames(self.upright_model, self.angles_model, self.axis_model, self.depth_model)
 
     def decode_limits(self) -> DecodeLimits:
         """The largest image decoded, from ``max_width`` and ``max_height``."""

@@ -6,11 +6,21 @@ vector, and the angular errors are summarised as in the paper: the share under 1
 degrees, mean and median, the share of inverted estimates (error > 90 degrees), and the median
 error in each pitch/roll cell (Fig. 5) with its maximum, and per kind (indoor/outdoor) and per
 image; the percentile curve (Fig. 4) and the per-cell maps are written as PNG.
+
+``--conditions`` captures every pose under each named capture condition too
+(``conditions.captured``, seeded per image, pose and condition) and prints one row per
+variant and condition. Every row also counts the answers the service *flags*
+(``flipped_suspect``): ``under_5_unflagged`` counts a flagged answer as an error, and
+``inverted_unflagged`` counts only the inverted answers without the flag. The share under 5
+degrees per confidence band is printed, and ``upright_reliability.png`` plots, for each
+confidence threshold, the share under 5 degrees of the answers above it and the share of
+answers that reach it.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,9 +28,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from service.evaluation import plots, poses
+from service.evaluation import conditions, plots, poses
 from service.evaluation.datasets import real_panoramas, split_real
 from service.geometry import sphere
+from service.inference.axis import DEFAULT_AXIS_MODEL, AxisClassifier
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
 from service.inference.upright import UprightEstimator
 from service.pipeline.engine import Engine, UprightOptions
@@ -29,6 +40,7 @@ IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
 PITCH_EDGES = np.linspace(-90, 90, 13)  # 15 degree cells
 ROLL_EDGES = np.linspace(-180, 180, 25)
 MIN_CELL_SAMPLES = 3
+CONFIDENCE_BANDS = (0.0, 0.5, 0.8, 0.9, 0.95, 0.99, 1.0)
 
 
 @dataclass(frozen=True)
@@ -73,12 +85,18 @@ def summarise(
     kinds: np.ndarray | None = None,
     model_errors: np.ndarray | None = None,
     images: np.ndarray | None = None,
+    confidence: np.ndarray | None = None,
+    flagged: np.ndarray | None = None,
 ) -> dict:
     """The paper's statistics of angular errors (degrees) at ground-truth up vectors.
 
     With ``kinds`` or ``images`` (one per sample) also ``by_kind`` or ``by_image`` shares and
     medians (``by_group``); with ``model_errors`` (the CNN's own errors, for a refined
-    variant) the share of samples that the refinement made worse by more than 2 degrees.
+    variant) the share of samples that the refinement made worse by more than 2 degrees;
+    with ``flagged`` (bool per sample) the flagged share, the share under 5 degrees counting
+    flagged answers as errors, and the inverted share among unflagged answers; with
+    ``confidence`` (per sample, NaN where none) the bands and the reliability curve
+    (``reliability``).
     """
     pitch_roll = np.array([sphere.vector_to_pitch_roll(v) for v in vectors])
     grid = cell_medians(errors, pitch_roll)
@@ -89,6 +107,12 @@ def summarise(
         extra["by_image"] = by_group(errors, images)
     if model_errors is not None:
         extra["worse_by_2deg"] = float(np.mean(errors > model_errors + 2.0))
+    if flagged is not None:
+        extra["flagged"] = float(np.mean(flagged))
+        extra["under_5_unflagged"] = float(np.mean((errors < 5) & ~flagged))
+        extra["inverted_unflagged"] = float(np.mean((errors > 90) & ~flagged))
+    if confidence is not None and np.isfinite(confidence).any():
+        extra["confidence"] = reliability(errors, confidence)
     return {
         **extra,
         "count": int(errors.size),
@@ -98,6 +122,33 @@ def summarise(
         "inverted": float(np.mean(errors > 90)),
         "max_cell_median_deg": float(np.nanmax(grid)) if np.isfinite(grid).any() else None,
         "cell_medians": grid,
+    }
+
+
+def reliability(errors: np.ndarray, confidence: np.ndarray) -> dict:
+    """Share under 5 degrees per ``CONFIDENCE_BANDS`` band, and for each threshold t the share
+    under 5 degrees of the answers with confidence >= t and the share of answers reaching t;
+    ``threshold_99``: the lowest t above which at least 99% are under 5 degrees (None if no t
+    reaches it)."""
+    good = errors < 5
+    bands = []
+    for low, high in itertools.pairwise(CONFIDENCE_BANDS):
+        inside = (confidence >= low) & ((confidence < high) | (high == 1.0))
+        share = float(np.mean(good[inside])) if inside.any() else None
+        bands.append({"low": low, "high": high, "count": int(inside.sum()), "under_5": share})
+    thresholds = np.round(np.linspace(0.0, 1.0, 101), 2)
+    curve = []
+    for t in thresholds:
+        above = confidence >= t
+        curve.append(
+            (float(t), float(np.mean(good[above])) if above.any() else None, float(above.mean()))
+        )
+    passing = [t for t, share, reach in curve if share is not None and share >= 0.99 and reach > 0]
+    return {
+        "bands": bands,
+        "curve": curve,
+        "threshold_99": min(passing) if passing else None,
+        "reach_99": next((r for t, _, r in curve if passing and t == min(passing)), None),
     }
 
 
@@ -140,52 +191,83 @@ def evaluate(args: argparse.Namespace) -> dict:
         v.model: UprightEstimator.from_models_dir(args.models, v.model, args.threads)
         for v in variants
     }
-    engine = Engine(estimators)  # the service's engine, with the manifests' names as choices
+    axis = AxisClassifier.from_models_dir(args.models, args.axis_model, args.threads)
+    engine = Engine(estimators, axis)  # the service's engine; the manifests' names as choices
     lattice = poses.dealt_poses(args.poses, len(paths), args.seed)
+    rows = [(variant, condition) for condition in args.conditions for variant in variants]
+    records = {
+        row_label(v, c): {"error": [], "cnn": [], "confidence": [], "flag": []} for v, c in rows
+    }
     truth, kinds, names = [], [], []
-    errors = {v.label: [] for v in variants}
-    model_errors = {v.label: [] for v in variants if v.refine}
     jobs = [(i, k) for i in range(len(paths)) for k in range(args.poses)]
     current: tuple[int, np.ndarray] | None = None
     for i, k in tqdm(jobs, desc="eval-upright"):
         if current is None or current[0] != i:
             current = (i, poses.load_rgb_panorama(paths[i][0]))
         v = lattice[i, k]
-        tilted = poses.tilt(current[1], v)
         truth.append(v)
         kinds.append(paths[i][1])
         names.append(paths[i][0].name)
-        small = {}  # input size -> the tilted image resized to it, once
-        estimates = {}  # (model, augment, exact) -> the CNN's vector, shared by the variants
-        for variant in variants:
-            model = estimators[variant.model]
-            if model.input_hw not in small:
-                small[model.input_hw] = model.model_input(tilted)
-            key = (variant.model, variant.augment, variant.exact_views)
-            if key not in estimates:
-                model_input = small[model.input_hw]
-                estimates[key] = model.estimate(
-                    model_input, variant.augment, variant.exact_views
-                ).vector
-            vector = estimates[key]
-            if variant.refine:  # as the service does; lines from the full-size tilted image
-                model_errors[variant.label].append(sphere.angular_error_deg(vector, v))
-                options = UprightOptions(variant.model, variant.augment, refine=True)
-                vector = engine.estimate_upright(tilted, options, small[model.input_hw]).vector
-            errors[variant.label].append(sphere.angular_error_deg(vector, v))
-    truth_arr, kinds_arr = np.array(truth), np.array(kinds)
-    results = {
-        label: summarise(
-            np.array(e),
+        for c, condition in enumerate(args.conditions):
+            rng = np.random.default_rng([args.seed, i, k, c])
+            tilted = conditions.captured(current[1], v, condition, rng)
+            run_variants(engine, variants, condition, tilted, v, records)
+    truth_arr, kinds_arr, names_arr = np.array(truth), np.array(kinds), np.array(names)
+    results = {}
+    for variant, condition in rows:
+        record = {
+            key: np.array(values) for key, values in records[row_label(variant, condition)].items()
+        }
+        results[row_label(variant, condition)] = summarise(
+            record["error"],
             truth_arr,
             kinds_arr,
-            np.array(model_errors[label]) if label in model_errors else None,
-            np.array(names),
+            record["cnn"] if variant.refine else None,
+            names_arr,
+            record["confidence"].astype(float),
+            record["flag"].astype(bool),
         )
-        for label, e in errors.items()
-    }
-    write_figures(Path(args.out), results, errors)
+    write_figures(Path(args.out), results, {label: r["error"] for label, r in records.items()})
     return results
+
+
+def row_label(variant: Variant, condition: str) -> str:
+    """A table row's label: the variant, and the capture condition unless ``none``."""
+    return variant.label if condition == "none" else f"{variant.label} | {condition}"
+
+
+def run_variants(
+    engine: Engine,
+    variants: list[Variant],
+    condition: str,
+    tilted: np.ndarray,
+    v: np.ndarray,
+    records: dict,
+) -> None:
+    """Every variant's answer for one tilted capture, recorded against the truth ``v``: the
+    error, the CNN's own error (refined variants), the confidence (NaN if none), the flag."""
+    small = {}  # input size -> the tilted image resized to it, once
+    estimates = {}  # (model, augment, exact) -> the CNN's estimate, shared by the variants
+    for variant in variants:
+        model = engine.upright[variant.model]
+        if model.input_hw not in small:
+            small[model.input_hw] = model.model_input(tilted)
+        key = (variant.model, variant.augment, variant.exact_views)
+        if key not in estimates:
+            estimates[key] = model.estimate(
+                small[model.input_hw], variant.augment, variant.exact_views
+            )
+        estimate = estimates[key]
+        vector, confidence, flag = estimate.vector, estimate.confidence, estimate.flipped_suspect
+        record = records[row_label(variant, condition)]
+        if variant.refine:  # as the service does; lines from the full-size tilted image
+            record["cnn"].append(sphere.angular_error_deg(vector, v))
+            options = UprightOptions(variant.model, variant.augment, refine=True)
+            result = engine.estimate_upright(tilted, options, small[model.input_hw])
+            vector, confidence, flag = result.vector, result.confidence, result.flipped_suspect
+        record["error"].append(sphere.angular_error_deg(vector, v))
+        record["confidence"].append(np.nan if confidence is None else confidence)
+        record["flag"].append(flag)
 
 
 def write_figures(out: Path, results: dict, errors: dict) -> None:
@@ -222,22 +304,50 @@ def write_figures(out: Path, results: dict, errors: dict) -> None:
         for k, r in results.items()
     }
     (out / "upright_results.json").write_text(json.dumps(serialisable, indent=2))
+    curves = {}
+    for label, r in results.items():
+        if "confidence" not in r or " | " in label:
+            continue
+        points = [(t, share, reach) for t, share, reach in r["confidence"]["curve"] if share]
+        thresholds = np.array([t for t, _, _ in points])
+        curves[f"{label}: under 5"] = (thresholds, 100 * np.array([p[1] for p in points]))
+        curves[f"{label}: reached"] = (thresholds, 100 * np.array([p[2] for p in points]))
+    if curves:
+        plots.line_chart(
+            out / "upright_reliability.png",
+            curves,
+            (0, 1),
+            (0, 100),
+            "confidence threshold",
+            "% under 5 deg above it / % of answers above it",
+            "Reliability of the confidence",
+        )
+
+
+def _percent(value: float | None) -> str:
+    return "     -" if value is None else f"{100 * value:5.1f}%"
 
 
 def format_table(results: dict) -> str:
-    """The results as a fixed-width table, one row per variant."""
+    """The results as a fixed-width table, one row per variant (and condition); then per kind,
+    per image, and the confidence bands."""
+    width = max([28, *(len(label) for label in results)])
     head = (
-        f"{'variant':<28} {'n':>5} {'<1':>6} {'<2':>6} {'<5':>6} {'<12':>6} "
-        f"{'mean':>7} {'median':>7} {'inv':>6} {'maxcell':>8}"
+        f"{'variant':<{width}} {'n':>5} {'<1':>6} {'<2':>6} {'<5':>6} {'<12':>6} "
+        f"{'mean':>7} {'median':>7} {'inv':>6} {'maxcell':>8} {'flag':>6} {'<5ok':>6} {'invok':>6}"
     )
     lines = [head]
     for label, r in results.items():
         lines.append(
-            f"{label:<28} {r['count']:>5} {100 * r['under_1']:>5.1f}% {100 * r['under_2']:>5.1f}% "
-            f"{100 * r['under_5']:>5.1f}% {100 * r['under_12']:>5.1f}% {r['mean_deg']:>7.2f} "
-            f"{r['median_deg']:>7.2f} {100 * r['inverted']:>5.1f}% "
-            f"{r['max_cell_median_deg'] or float('nan'):>8.2f}"
+            f"{label:<{width}} {r['count']:>5} {_percent(r['under_1'])} {_percent(r['under_2'])} "
+            f"{_percent(r['under_5'])} {_percent(r['under_12'])} {r['mean_deg']:>7.2f} "
+            f"{r['median_deg']:>7.2f} {_percent(r['inverted'])} "
+            f"{r['max_cell_median_deg'] or float('nan'):>8.2f} {_percent(r.get('flagged'))} "
+            f"{_percent(r.get('under_5_unflagged'))} {_percent(r.get('inverted_unflagged'))}"
         )
+    lines.append(
+        "flag: flipped_suspect set; <5ok: under 5 deg and not flagged; invok: inverted, not flagged"
+    )
     for label, r in results.items():
         kinds = ", ".join(
             f"{kind} {100 * k['under_5']:.1f}% <5 (median {k['median_deg']:.2f}, n {k['count']})"
@@ -253,6 +363,16 @@ def format_table(results: dict) -> str:
             shares = [r.get("by_image", {}).get(name, {}).get("under_5") for r in results.values()]
             cells = " ".join("     -" if x is None else f"{100 * x:5.1f}%" for x in shares)
             lines.append(f"  {name[:40]:<40} {cells}")
+    for label, r in results.items():
+        if "confidence" not in r:
+            continue
+        bands = ", ".join(
+            f"[{b['low']:.2f}, {b['high']:.2f}) {_percent(b['under_5']).strip()} of {b['count']}"
+            for b in r["confidence"]["bands"]
+        )
+        t99, reach = r["confidence"]["threshold_99"], r["confidence"]["reach_99"]
+        above = "none" if t99 is None else f"{t99:.2f} (reached by {100 * reach:.1f}%)"
+        lines.append(f"  {label}: under 5 deg per confidence band {bands}; 99% from {above}")
     return "\n".join(lines)
 
 
@@ -282,7 +402,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
             "anglesup-tta",
         ],
     )
+    p.add_argument(
+        "--conditions",
+        nargs="+",
+        choices=conditions.CONDITIONS,
+        default=["none"],
+        help="capture conditions, each a row per variant (service.evaluation.conditions)",
+    )
     p.add_argument("--models", default=str(DEFAULT_MODELS_DIR))
+    p.add_argument("--axis-model", default=DEFAULT_AXIS_MODEL, help="AxisUp manifest name")
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--seed", type=int, default=12345)
     p.add_argument("--out", default="eval-upright")

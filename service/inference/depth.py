@@ -67,7 +67,7 @@ class DepthEstimator:
     def predict_model_size(self, image: np.ndarray) -> DepthPrediction:
         """Depth at the model's output size for one panorama."""
         spec = self.manifest.input
-        x = pixels.resize_image(pixels.to_rgb8(image), self.input_hw)
+        x = preprocess.model_input(image, self.input_hw)
         start = time.perf_counter()
         raw = run_single_output(
             self.session, self.manifest, preprocess.normalise(x, spec.mean, spec.std)

@@ -28,7 +28,6 @@ from service.inference.manifest import (
     load_manifest,
 )
 from service.inference.sessions import create_session, run_single_output
-from service.io import pixels
 
 TTA_SHIFT_FRACTIONS = (0.0, 0.25, 0.5, 0.75)
 HORIZON_VIEW_AZIMUTHS_DEG = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
@@ -162,7 +161,7 @@ class UprightEstimator:
 
     def model_input(self, image: np.ndarray) -> np.ndarray:
         """Any decoded panorama -> RGB uint8 at the model's input size (area downscale)."""
-        return pixels.resize_image(pixels.to_rgb8(image), self.input_hw)
+        return preprocess.model_input(image, self.input_hw)
 
     def predict(self, inputs: np.ndarray) -> np.ndarray:
         """Unit vectors (N, 3) for (N, H, W, 3) uint8 inputs already at the model's size."""
@@ -175,17 +174,23 @@ class UprightEstimator:
         return raw / np.linalg.norm(raw, axis=1, keepdims=True).clip(1e-12)
 
     def estimate(
-        self, image: np.ndarray, augment: bool = True, exact_views: bool = False
+        self,
+        image: np.ndarray,
+        augment: bool = True,
+        exact_views: bool = False,
+        first: np.ndarray | None = None,
     ) -> UprightEstimate:
         """The up vector of a panorama (any size, 2:1); ``augment`` = TTA, the 16 horizon
-        views around a first single-view estimate (17 passes), or the 8 ``exact_views``."""
+        views around a first single-view estimate (17 passes) or around ``first`` (16), or
+        the 8 ``exact_views``."""
         model_input = self.model_input(image)
         start = time.perf_counter()
         if augment:
             if exact_views:
                 views, back = shift_mirror_views(model_input)
             else:
-                first = self.predict(model_input[None])[0]
+                if first is None:
+                    first = self.predict(model_input[None])[0]
                 views, back = horizon_views(model_input, first)
             vectors = np.einsum("kij,kj->ki", back, self.predict(views))
             vector, spread, flipped = combine_views(vectors)

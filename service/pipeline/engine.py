@@ -17,6 +17,7 @@ import numpy as np
 
 from service.errors import InputError
 from service.geometry import resample, sphere
+from service.inference.axis import DEFAULT_AXIS_MODEL, AxisClassifier
 from service.inference.depth import DepthEstimator, DepthPrediction
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
 from service.inference.upright import UprightEstimator
@@ -32,6 +33,7 @@ class ModelNames:
 
     vectorup: str = DEFAULT_UPRIGHT_MODEL
     anglesup: str = "upright-angles"
+    axis: str = DEFAULT_AXIS_MODEL
     depth: str = "depth"
 
 
@@ -67,7 +69,8 @@ def parse_upright_vector(text: str | None) -> np.ndarray | None:
 
 
 class Engine:
-    """Upright estimators by choice name, an optional depth model, and the threads they use.
+    """Upright estimators by choice name, the AxisUp that decides their axis and sign, an
+    optional depth model, and the threads they use.
 
     ``image_threads``: threads of one full-size resampling (0: all cores). The line segments
     are detected on the engine's own two threads while the CNN runs. ``close`` ends them.
@@ -76,10 +79,12 @@ class Engine:
     def __init__(
         self,
         upright: Mapping[str, UprightEstimator],
+        axis: AxisClassifier,
         depth: DepthEstimator | None = None,
         image_threads: int = 1,
     ) -> None:
         self.upright = dict(upright)
+        self.axis = axis
         self.depth = depth
         self.image_threads = image_threads
         self._line_pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="upright360-lines")
@@ -103,12 +108,13 @@ class Engine:
             )
             for choice in UPRIGHT_CHOICES
         }
+        axis = AxisClassifier.from_models_dir(models_dir, names.axis, upright_threads)
         depth = (
             DepthEstimator.from_models_dir(models_dir, names.depth, depth_threads)
             if with_depth
             else None
         )
-        return cls(upright, depth, image_threads)
+        return cls(upright, axis, depth, image_threads)
 
     def estimator(self, choice: str) -> UprightEstimator:
         """The upright estimator behind a choice name; ``ValueError`` for an unknown one."""
@@ -128,6 +134,7 @@ class Engine:
         return estimate_upright(
             image,
             self.estimator(options.model),
+            self.axis,
             options.augment,
             options.refine,
             model_input=model_input,
@@ -168,12 +175,14 @@ class Engine:
         blank = np.zeros((64, 128, 3), np.uint8)
         for estimator in self.upright.values():
             estimator.estimate(blank)
+        self.axis.decide(blank)
         if self.depth is not None:
             self.depth.predict(blank)
 
     def manifests(self) -> dict[str, dict]:
         """The loaded models' manifests by choice name (and ``depth``)."""
         out = {name: e.manifest.to_json() for name, e in self.upright.items()}
+        out["axis"] = self.axis.manifest.to_json()
         if self.depth is not None:
             out["depth"] = self.depth.manifest.to_json()
         return out

@@ -1,17 +1,31 @@
-"""f_u(I): the up vector of a panorama, the CNN's estimate sharpened by vanishing points.
+"""f_u(I): the up vector of a panorama, the CNN's estimate sharpened by vanishing points, its
+axis and sign decided by AxisUp.
 
-The policy that combines the CNN (``service.inference.upright``) with the line geometry
-(``service.geometry.vanishing``): where the lines search, which answer wins, when the CNN is
-asked to check a vertical, and the room frame search when the CNN is far off or upside down.
+The policy that combines three sources: VectorUp (``service.inference.upright``) gives a coarse
+vector; the line geometry (``service.geometry.vanishing``) pins a vertical or a whole room frame
+down to a fraction of a degree, but cannot tell which of a frame's six signed axes is up;
+AxisUp (``service.inference.axis``), shown the panorama aligned with the frame (or with the one
+vertical found, or with the CNN's vector where no lines are), decides that. So the lines find
+the frame, and a model trained for exactly that decision picks its axis and sign.
+
+1. The CNN's exact views (column shifts, mirrors) give the prior v0; the lines search within
+   30 degrees of it, then within ``WIDE_GATE_DEG`` with Manhattan evidence only; failing both,
+   the strongest room frame anywhere (Manhattan evidence, any direction).
+2. A vertical or frame found: AxisUp decides among its signed axes (``choose_axis``); an axis
+   other than the vertical found is polished by the lines around it.
+3. No lines: the CNN's horizon views answer, and AxisUp checks their sign; where it sees the
+   answer on its side, the horizon views start again from the axis it picks.
+
+``flipped_suspect`` is set where AxisUp's choice has probability under ``SURE_PROBABILITY`` or
+the CNN's views disagree about up and down.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from concurrent.futures import Executor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -24,30 +38,32 @@ from service.geometry.vanishing import (
     refine_upright,
     room_axes,
 )
+from service.inference.axis import DOWN_AXIS, UP_AXIS, AxisClassifier, AxisDecision
 from service.inference.upright import UprightEstimate, UprightEstimator, agreement_confidence
 from service.io import pixels
 
-WIDE_GATE_DEG = 45.0  # the search radius of ``refine_estimate`` when the usual gate finds nothing
-CHECKED_CORRECTION_DEG = 20.0  # larger corrections of the CNN's vector are checked by the CNN
-UPRIGHT_CHECK_DEG = 45.0  # ... which must see the aligned image nearer upright than horizontal
-FRAME_MARGIN_DEG = 15.0  # frame_search: the CNN's choice of axis must be this much clearer
+WIDE_GATE_DEG = 45.0  # the search radius of ``find_vertical`` when the usual gate finds nothing
+SURE_PROBABILITY = 0.9  # AxisUp's choice below this probability is flagged (flipped_suspect)
 
 
 @dataclass(frozen=True)
 class UprightResult:
-    """The learned estimate, its optional line-based refinement, and the vector to use.
+    """The learned estimate, its optional line-based refinement, the axis decision, and the
+    vector to use.
 
     ``estimate``: the CNN's estimate behind ``vector``: the exact views' one that the lines
-    refined, or else the horizon views' one (``estimate_upright``). ``confidence``: the
-    model's alone when nothing refined the vector (None without augmentation), else both
-    sources (``combined_confidence``). ``timings_ms``: ``upright`` (the CNN's passes) and
-    ``refine`` (the refinement after the line detection), milliseconds.
+    refined, or else the horizon views' one. ``axis``: AxisUp's decision on the frame (None
+    without refinement). ``confidence`` in [0, 1]: ``combined_confidence`` (None without
+    augmentation and refinement). ``timings_ms``: ``upright`` (the CNN's and AxisUp's
+    passes) and ``refine`` (the line search after the detection), milliseconds.
     """
 
     vector: np.ndarray
     estimate: UprightEstimate
     refinement: Refinement | None
     confidence: float | None
+    flipped_suspect: bool = False
+    axis: AxisDecision | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)
 
 
@@ -59,162 +75,168 @@ def combined_confidence(model: float | None, lines: float, correction_deg: float
     return 1.0 - (1.0 - backing) * (1.0 - lines)
 
 
-def seen_tilt_deg(model: UprightEstimator, model_input: np.ndarray, v: np.ndarray) -> float:
-    """The tilt, degrees, that the CNN sees in the panorama aligned with ``v``: one view of
-    ``model_input`` (the image at the model's input size) rotated by Q(v)."""
-    aligned = resample.rotate(model_input, sphere.align_rotation(v))
-    return sphere.tilt_deg(model.estimate(aligned, augment=False).vector)
+def frame_rotation(axes: list[np.ndarray]) -> np.ndarray:
+    """The rotation R that takes a frame's axes to +x, +y, +z (``axes``: [v, h1, h2] from
+    ``room_axes``, mapped to z, x, y; or [v] alone, mapped to z by Q(v))."""
+    if len(axes) == 1:
+        return sphere.align_rotation(axes[0])
+    v, h1, h2 = (sphere.as_unit_vector(a) for a in axes)
+    if np.dot(np.cross(h1, h2), v) < 0:
+        h2 = -h2
+    return np.stack([h1, h2, v])
 
 
-def frame_search(
-    image: np.ndarray, v0: np.ndarray, model: UprightEstimator, segments: LineSegments
-) -> Refinement | None:
-    """The up vector among the six signed axes of the panorama's room frame, chosen by the CNN.
+def choose_axis(
+    axis_input: np.ndarray, axes: list[np.ndarray], axis_model: AxisClassifier
+) -> tuple[np.ndarray, AxisDecision]:
+    """The signed frame axis that AxisUp sees pointing up, as a unit vector in the input's
+    frame, and its decision. ``axis_input``: the panorama at AxisUp's input size."""
+    rotation = frame_rotation(axes)
+    decision = axis_model.decide(resample.rotate(axis_input, rotation))
+    return rotation.T @ decision.direction, decision
 
-    For a CNN that is far off or upside down (a camera mounted overhead, say): the strongest
-    vanishing point anywhere with Manhattan evidence (``refine_upright`` with a 90-degree gate,
-    at least ``MIN_MANHATTAN_DEG`` degrees of segments through the horizontal axes of its
-    frame) gives the frame's three axes (``room_axes``); the panorama is aligned with each of
-    the six signed axes and shown to the CNN (one view each). The axis it sees under
-    ``UPRIGHT_CHECK_DEG`` from upright, with every other axis at least ``FRAME_MARGIN_DEG``
-    further, wins and is polished by ``refine_upright`` around it (kept as found if that
-    refuses). None without such a frame or without a clear winner. ``image``: the panorama
-    at any size (``model.model_input`` of it is shown to the CNN; pass that to resize once).
-    """
-    found = refine_upright(
-        None,
-        v0,
-        max_deviation_deg=90.0,
-        min_support_share=math.inf,  # a room frame only
-        min_converging_lines=math.inf,
-        segments=segments,
+
+def find_vertical(v0: np.ndarray, segments: LineSegments) -> Refinement:
+    """The vertical vanishing point near the CNN's ``v0``: within 30 degrees, else within
+    ``WIDE_GATE_DEG`` with Manhattan evidence only, else the strongest room frame anywhere
+    (returned with ``refined`` False and its vector, for ``choose_axis`` to judge). A result
+    without a candidate has a NaN ``correction_deg``."""
+    candidate = refine_upright(None, v0, segments=segments)
+    if candidate.refined:
+        return candidate
+    frame_only = {"min_support_share": math.inf, "min_converging_lines": math.inf}
+    wide = refine_upright(
+        None, v0, max_deviation_deg=WIDE_GATE_DEG, segments=segments, **frame_only
     )
-    axes = room_axes(segments, found.vector) if found.manhattan_deg >= MIN_MANHATTAN_DEG else None
-    if math.isnan(found.correction_deg) or axes is None:
-        return None
-    small = model.model_input(image)
-    signed = [sign * axis for axis in axes for sign in (1.0, -1.0)]
-    seen = sorted((seen_tilt_deg(model, small, axis), i) for i, axis in enumerate(signed))
-    (best_tilt, best), (next_tilt, _) = seen[0], seen[1]
-    if best_tilt >= UPRIGHT_CHECK_DEG or next_tilt - best_tilt < FRAME_MARGIN_DEG:
-        return None
-    polished = refine_upright(None, signed[best], segments=segments)
-    return dataclasses.replace(
-        polished,
-        refined=True,
-        correction_deg=float(sphere.angular_error_deg(polished.vector, v0)),
-        reason=f"room frame: the CNN sees the image aligned with this axis {best_tilt:.0f} "
-        f"degrees tilted, with the next axis {next_tilt:.0f} degrees"
-        + ("" if polished.refined else " (kept as found: " + polished.reason + ")"),
-    )
+    if wide.refined:
+        return wide
+    anywhere = refine_upright(None, v0, max_deviation_deg=90.0, segments=segments, **frame_only)
+    if anywhere.manhattan_deg >= MIN_MANHATTAN_DEG and not math.isnan(anywhere.correction_deg):
+        return replace(anywhere, reason="room frame far from the CNN's vector")
+    return candidate
 
 
 def refine_estimate(
-    image: np.ndarray,
     v0: np.ndarray,
-    model: UprightEstimator,
     segments: LineSegments,
-    model_input: np.ndarray | None = None,
-) -> Refinement:
-    """The CNN's vector ``v0`` sharpened by the vertical vanishing point of ``segments``.
+    axis_model: AxisClassifier,
+    axis_input: np.ndarray,
+) -> tuple[Refinement, AxisDecision | None]:
+    """The CNN's vector ``v0`` made exact by the lines, its axis and sign chosen by AxisUp.
 
-    First ``refine_upright`` with its usual gate (30 degrees). When that keeps v0, the CNN
-    may be further off than the gate: the vertical is searched within ``WIDE_GATE_DEG`` of
-    v0, and accepted only with the line evidence of ``refine_upright`` and strong Manhattan
-    support (``refine.manhattan_axes``: a room frame, not a chance intersection; converging
-    lines alone do not pass there). Every vertical found is shown to the CNN: on the panorama
-    aligned with it (``seen_tilt_deg``) the CNN must see a tilt under ``UPRIGHT_CHECK_DEG``,
-    nearer upright than lying on its side. A vertical more than ``CHECKED_CORRECTION_DEG``
-    from v0 that fails this is refused (so far from v0 a frame axis can be a horizontal one).
-    When nothing was found, or the CNN sees the vertical found on its side, ``frame_search``
-    lets the CNN choose among the axes of the room frame; failing that, the vertical found
-    within ``CHECKED_CORRECTION_DEG`` stays, and otherwise v0 is kept.
-    ``Refinement.reason`` says which of these answered. ``model_input``: ``image`` at the
-    model's input size, if the caller has it already (the CNN's checks use it).
+    A vertical found (``find_vertical``) and, with Manhattan evidence, its room frame
+    (``room_axes``) are shown to AxisUp aligned (``choose_axis``). Its choice is the answer,
+    polished by the lines around it when it is another axis than the vertical found (kept as
+    chosen if they refuse). Without any vertical, the refinement is not ``refined`` and the
+    decision None.
     """
-    small = model.model_input(image) if model_input is None else model_input
-    candidate = refine_upright(image, v0, segments=segments)
-    if not candidate.refined:
-        wide = refine_upright(
-            image,
-            v0,
-            max_deviation_deg=WIDE_GATE_DEG,
-            min_support_share=math.inf,  # only Manhattan evidence passes
-            min_converging_lines=math.inf,
-            segments=segments,
-        )
-        if wide.refined:
-            candidate = wide
-    seen = math.nan
-    if candidate.refined:
-        seen = seen_tilt_deg(model, small, candidate.vector)
-        if seen < UPRIGHT_CHECK_DEG:
-            if candidate.correction_deg <= CHECKED_CORRECTION_DEG:
-                return candidate
-            return dataclasses.replace(
-                candidate,
-                reason=f"refined {candidate.correction_deg:.0f} degrees from the CNN's vector; "
-                f"the CNN sees the result {seen:.0f} degrees tilted",
-            )
-    frame = frame_search(small, v0, model, segments)
-    if frame is not None:
-        return frame
-    if not candidate.refined:
-        return candidate
-    if candidate.correction_deg <= CHECKED_CORRECTION_DEG:
-        return dataclasses.replace(
-            candidate,
-            reason=f"refined; the CNN sees the result {seen:.0f} degrees tilted, and no room "
-            "frame offers an axis it sees upright",
-        )
-    return dataclasses.replace(
-        candidate,
-        vector=sphere.as_unit_vector(v0),
-        refined=False,
-        reason=f"a vertical {candidate.correction_deg:.0f} degrees from the CNN's vector, but "
-        f"the CNN sees the image aligned with it {seen:.0f} degrees from upright",
+    found = find_vertical(v0, segments)
+    if math.isnan(found.correction_deg):
+        return found, None
+    vertical = found.vector
+    axes = room_axes(segments, vertical) if found.manhattan_deg >= MIN_MANHATTAN_DEG else None
+    up, decision = choose_axis(axis_input, axes or [vertical], axis_model)
+    said = f"AxisUp: {decision.probability:.2f}"
+    if sphere.angular_error_deg(up, vertical) < 1.0 and found.refined:
+        return replace(found, reason=f"{found.reason}; {said}"), decision
+    polished = refine_upright(None, up, segments=segments)
+    how = "room frame" if axes else "the vertical found"
+    if polished.refined:
+        reason = f"{how}: AxisUp picks this axis ({said}); refined"
+        vector = polished.vector
+    else:  # AxisUp's axis, as the frame gave it
+        reason = f"{how}: AxisUp picks this axis ({said}); kept as found: {polished.reason}"
+        vector = up
+    result = replace(
+        polished,
+        vector=vector,
+        refined=True,
+        correction_deg=float(sphere.angular_error_deg(vector, v0)),
+        reason=reason,
     )
+    return result, decision
 
 
 def estimate_upright(
     image: np.ndarray,
     model: UprightEstimator,
+    axis_model: AxisClassifier | None = None,
     augment: bool = True,
     refine: bool = True,
     model_input: np.ndarray | None = None,
     line_pool: Executor | None = None,
 ) -> UprightResult:
-    """f_u(I): the CNN's up vector (with TTA), sharpened by vanishing points when ``refine``.
+    """f_u(I): the CNN's up vector (with TTA); with ``refine``, sharpened by vanishing points
+    and its axis and sign decided by AxisUp (``axis_model``, needed then).
 
-    The lines search around the CNN's estimate from the exact views (column shifts and
-    mirrors): less accurate on average than the horizon views, but less often far off, and
-    the search needs its vertical within its gate. When they refine nothing, the answer is
-    the horizon views' estimate (without ``refine`` too); ``estimate.inference_ms`` then
-    counts both. The line segments do not depend on the CNN's answer: with a ``line_pool``
-    they are detected on one of its threads while the CNN runs. ``model_input``: ``image``
-    at the model's input size, if the caller has it already.
+    The lines search around the CNN's exact views (less often far off than the horizon
+    views). Where they find nothing, the horizon views answer and AxisUp checks them. The
+    line segments do not depend on the CNN's answer: with a ``line_pool`` they are detected
+    on one of its threads while the CNN runs. ``model_input``: ``image`` at the model's
+    input size, if the caller has it already (AxisUp shares it when its size is the same).
     """
     if model_input is None:
-        model_input = model.model_input(image)  # resized once, for the CNN's estimates and checks
+        model_input = model.model_input(image)  # resized once, for every model pass
     if not refine:
         estimate = model.estimate(model_input, augment=augment)
         timings = {"upright": estimate.inference_ms, "refine": 0.0}
-        return UprightResult(estimate.vector, estimate, None, estimate.confidence, timings)
+        return UprightResult(
+            estimate.vector,
+            estimate,
+            None,
+            estimate.confidence,
+            estimate.flipped_suspect,
+            timings_ms=timings,
+        )
+    if axis_model is None:
+        raise ValueError("the refinement needs an AxisUp model")
     rgb = pixels.to_rgb8(image)
     found = line_pool.submit(detect_segments, rgb) if line_pool else None
     prior = model.estimate(model_input, augment=augment, exact_views=True)
+    axis_input = (
+        model_input if axis_model.input_hw == model.input_hw else axis_model.model_input(rgb)
+    )
     segments = found.result() if found else detect_segments(rgb)
     start = time.perf_counter()
-    refinement = refine_estimate(rgb, prior.vector, model, segments, model_input)
-    timings = {"upright": prior.inference_ms, "refine": (time.perf_counter() - start) * 1000.0}
-    if not refinement.refined:
-        answer = prior
-        if augment:  # the horizon views answer; the time counts both view sets
-            horizon = model.estimate(model_input)
-            timings["upright"] += horizon.inference_ms
-            answer = dataclasses.replace(horizon, inference_ms=timings["upright"])
-        return UprightResult(answer.vector, answer, refinement, answer.confidence, timings)
-    confidence = combined_confidence(
-        prior.confidence, refinement.confidence, refinement.correction_deg
+    refinement, decision = refine_estimate(prior.vector, segments, axis_model, axis_input)
+    refine_ms = (time.perf_counter() - start) * 1000.0
+    upright_ms = prior.inference_ms
+    if refinement.refined:
+        confidence = (
+            combined_confidence(prior.confidence, refinement.confidence, refinement.correction_deg)
+            * decision.probability
+        )
+        suspect = decision.probability < SURE_PROBABILITY
+        return UprightResult(
+            refinement.vector,
+            prior,
+            refinement,
+            confidence,
+            suspect,
+            decision,
+            {"upright": upright_ms + decision.inference_ms, "refine": refine_ms},
+        )
+    answer = prior
+    if augment:
+        answer = model.estimate(model_input)
+        upright_ms += answer.inference_ms
+    up, decision = choose_axis(axis_input, [answer.vector], axis_model)
+    upright_ms += decision.inference_ms
+    vector = answer.vector
+    if decision.axis == DOWN_AXIS:  # AxisUp sees the CNN's answer upside down
+        vector = -answer.vector
+    elif decision.axis != UP_AXIS and augment:  # on its side: horizon views from its axis
+        answer = model.estimate(model_input, first=up)
+        upright_ms += answer.inference_ms
+        vector = answer.vector
+    confidence = None if answer.confidence is None else answer.confidence * decision.probability
+    suspect = answer.flipped_suspect or decision.probability < SURE_PROBABILITY
+    return UprightResult(
+        vector,
+        answer,
+        refinement,
+        confidence,
+        suspect,
+        decision,
+        {"upright": upright_ms, "refine": refine_ms},
     )
-    return UprightResult(refinement.vector, prior, refinement, confidence, timings)

@@ -1,0 +1,125 @@
+"""AxisUp: which of the six signed axes of a panorama's frame points to the world's up.
+
+The model sees a panorama aligned with a candidate frame (a room's three axes from vanishing
+points, or a CNN's up vector as +z) and gives the probabilities of +x, -x, +y, -y, +z, -z
+(``AXES``, the manifest's ``axes``). Deciding among six orientations is an easier problem than
+regressing a vector, like telling a photo's 0/90/180/270 degree turn. Test-time augmentation:
+the 4 quarter-turn column shifts x 2 mirrors map the six axes onto themselves exactly, so each
+view's probabilities are permuted back to the input's axes and averaged.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from service.geometry import sphere
+from service.inference import preprocess
+from service.inference.manifest import DEFAULT_MODELS_DIR, ModelManifest, load_manifest
+from service.inference.sessions import create_session, run_single_output
+
+AXES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+AXIS_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
+UP_AXIS, DOWN_AXIS = AXIS_NAMES.index("+z"), AXIS_NAMES.index("-z")
+DEFAULT_AXIS_MODEL = "upright-axis"
+
+
+@dataclass(frozen=True)
+class AxisDecision:
+    """The six probabilities (``AXES`` order) for the input's frame, the chosen axis index
+    and its probability, and the time of the passes (milliseconds)."""
+
+    probabilities: np.ndarray
+    axis: int
+    probability: float
+    inference_ms: float
+
+    @property
+    def direction(self) -> np.ndarray:
+        """The chosen signed axis as a unit vector in the input's frame."""
+        return AXES[self.axis]
+
+
+def axis_permutation(transform: np.ndarray) -> np.ndarray:
+    """``perm`` with ``AXES[perm[k]] = transform.T @ AXES[k]`` for a transform that maps the
+    six axes onto themselves (a quarter turn about z, a mirror): the view's axis k is the
+    input's axis perm[k]."""
+    back = AXES @ transform  # row k: transform.T @ AXES[k]
+    return np.argmax(back @ AXES.T, axis=1)
+
+
+def exact_axis_views(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The 4 quarter-turn column shifts x 2 mirrors of an (H, W, 3) model input.
+
+    Returns (views (8, H, W, 3), perms (8, 6)) with ``perms`` as in ``axis_permutation``.
+    """
+    width = image.shape[1]
+    views, perms = [], []
+    for quarter in range(4):
+        shift = quarter * width // 4
+        shifted = np.roll(image, shift, axis=1)
+        to_view = sphere.column_shift_rotation(shift, width)
+        for mirrored in (False, True):
+            views.append(shifted[:, ::-1] if mirrored else shifted)
+            forward = sphere.MIRROR @ to_view if mirrored else to_view
+            perms.append(axis_permutation(forward))
+    return np.stack(views), np.stack(perms)
+
+
+class AxisClassifier:
+    """An ONNX AxisUp model with its manifest."""
+
+    def __init__(self, manifest: ModelManifest, threads: int = 0) -> None:
+        if manifest.task != "upright_axis" or manifest.output.get("kind") != "axis_probabilities":
+            raise ValueError(f"{manifest.path}: not an axis_probabilities upright_axis model")
+        if tuple(manifest.output.get("axes", ())) != AXIS_NAMES:
+            raise ValueError(f"{manifest.path}: axes must be {AXIS_NAMES}")
+        self.manifest = manifest
+        self.session = create_session(manifest, threads)
+
+    @classmethod
+    def from_models_dir(
+        cls,
+        models_dir: str | Path = DEFAULT_MODELS_DIR,
+        name: str = DEFAULT_AXIS_MODEL,
+        threads: int = 0,
+    ) -> AxisClassifier:
+        """Load ``<models_dir>/<name>.json`` and the ONNX file it names."""
+        return cls(load_manifest(Path(models_dir) / f"{name}.json"), threads)
+
+    @property
+    def input_hw(self) -> tuple[int, int]:
+        return self.manifest.input.height, self.manifest.input.width
+
+    def model_input(self, image: np.ndarray) -> np.ndarray:
+        """Any decoded panorama -> RGB uint8 at the model's input size (area downscale)."""
+        return preprocess.model_input(image, self.input_hw)
+
+    def predict(self, inputs: np.ndarray) -> np.ndarray:
+        """(N, 6) probabilities for (N, H, W, 3) uint8 inputs already at the model's size."""
+        spec = self.manifest.input
+        out = run_single_output(
+            self.session, self.manifest, preprocess.normalise(inputs, spec.mean, spec.std)
+        )
+        return np.asarray(out, np.float64)
+
+    def decide(self, image: np.ndarray, augment: bool = True) -> AxisDecision:
+        """The signed axis of ``image``'s frame that points up (any size, 2:1); ``augment``:
+        the mean over the 8 exact views."""
+        model_input = self.model_input(image)
+        start = time.perf_counter()
+        if augment:
+            views, perms = exact_axis_views(model_input)
+            per_view = self.predict(views)
+            probabilities = np.zeros(6)
+            for p, perm in zip(per_view, perms, strict=True):
+                np.add.at(probabilities, perm, p)
+            probabilities /= len(views)
+        else:
+            probabilities = self.predict(model_input[None])[0]
+        axis = int(np.argmax(probabilities))
+        elapsed = (time.perf_counter() - start) * 1000.0
+        return AxisDecision(probabilities, axis, float(probabilities[axis]), elapsed)
