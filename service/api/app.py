@@ -9,6 +9,8 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from fastapi.exceptions import RequestValidationError
+from fastapi.middleware.cors import CORSMiddleware
+from starlette.exceptions import HTTPException
 
 from service import __version__
 from service.api import errors
@@ -36,9 +38,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="Gravity alignment and rotation-aware depth for 360° panoramas.",
         lifespan=lifespan,
     )
+    app.state.settings = settings
     app.add_exception_handler(errors.ApiError, errors.api_error_handler)
     app.add_exception_handler(InputError, errors.input_error_handler)
     app.add_exception_handler(RequestValidationError, errors.validation_error_handler)
+    app.add_exception_handler(HTTPException, errors.http_error_handler)
     app.add_exception_handler(Exception, errors.unexpected_error_handler)
     for router in ROUTERS:
         app.include_router(router)
@@ -48,4 +52,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     paths = {route.path for router in ROUTERS for route in router.routes}
     app.add_middleware(RequestMetricsMiddleware, metrics=ready_metrics, paths=paths)
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.cors_origins,
+            allow_methods=["GET", "POST"],
+            allow_headers=["Content-Type", "X-API-Key"],
+        )
     return app

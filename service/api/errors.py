@@ -9,17 +9,20 @@ from __future__ import annotations
 from fastapi import Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException
 
 from service.errors import InputError
 
 INPUT_STATUS = {
     "upload_too_large": 413,
     "image_too_large": 413,
+    "image_too_small": 422,
     "unsupported_format": 415,
     "empty_upload": 422,
     "not_equirectangular": 422,
     "corrupt_image": 422,
     "invalid_upright": 422,
+    "invalid_request": 422,
 }
 
 
@@ -54,6 +57,15 @@ async def validation_error_handler(_: Request, exc: Exception) -> JSONResponse:
         f"{'.'.join(str(p) for p in e.get('loc', ()))}: {e.get('msg', '')}" for e in exc.errors()
     )
     return JSONResponse(error_body("invalid_request", details or "invalid request"), 422)
+
+
+async def http_error_handler(_: Request, exc: Exception) -> JSONResponse:
+    """Starlette's own answers (404 unknown path, 405 wrong method) in the error body."""
+    assert isinstance(exc, HTTPException)
+    code = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "http_error")
+    return JSONResponse(
+        error_body(code, str(exc.detail)), exc.status_code, headers=getattr(exc, "headers", None)
+    )
 
 
 async def unexpected_error_handler(_: Request, exc: Exception) -> JSONResponse:

@@ -3,11 +3,13 @@ hands it to the routes (503 ``not_ready`` until the models are loaded and warmed
 
 from __future__ import annotations
 
+import hmac
 from dataclasses import dataclass
 from typing import Annotated
 
 import cv2
-from fastapi import Depends, Request
+from fastapi import Depends, Request, Security
+from fastapi.security import APIKeyHeader
 
 from service.api.errors import ApiError
 from service.api.metrics import Metrics
@@ -63,3 +65,25 @@ def get_resources(request: Request) -> Resources:
 
 ResourcesDep = Annotated[Resources, Depends(get_resources)]
 """A route parameter that receives the app's resources."""
+
+
+API_KEY_HEADER = APIKeyHeader(
+    name="X-API-Key",
+    auto_error=False,
+    description="needed when the service is configured with UPRIGHT360_API_KEY",
+)
+
+
+def check_api_key(request: Request, key: str | None = Security(API_KEY_HEADER)) -> None:
+    """401 ``unauthorized`` unless the settings' API key is unset or ``key`` equals it
+    (compared in constant time)."""
+    expected = request.app.state.settings.api_key
+    if expected is None:
+        return
+    given = (key or "").encode()
+    if not hmac.compare_digest(given, expected.get_secret_value().encode()):
+        raise ApiError(401, "unauthorized", "a valid X-API-Key header is needed")
+
+
+API_KEY = [Security(check_api_key)]
+"""Route dependencies that require the API key (when one is configured)."""

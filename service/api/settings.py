@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import AliasChoices, Field
+from pydantic import AliasChoices, Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from service.inference.axis import DEFAULT_AXIS_MODEL
@@ -70,6 +70,16 @@ class Settings(BaseSettings):
     retry_after_s: int = Field(2, description="Retry-After of a 503 when the queue is full")
     default_threshold_deg: float = Field(
         DEFAULT_THRESHOLD_DEG, description="psi: no rotation below this tilt"
+    )
+    api_key: SecretStr | None = Field(
+        None,
+        description="when set, every endpoint but /healthz and /readyz needs it in X-API-Key",
+    )
+    cors_origins: list[str] = Field(
+        [], description="origins allowed to call the API from a browser (CORS off when empty)"
+    )
+    graceful_timeout_s: int = Field(
+        30, ge=0, description="seconds in-flight requests may take to finish after SIGTERM"
     )
     prometheus_multiproc_dir: Path | None = Field(
         None,

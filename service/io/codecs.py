@@ -16,6 +16,8 @@ import cv2
 import numpy as np
 import OpenEXR
 
+from service.io import pixels
+
 DEPTH_CHANNEL = "Y"
 PNG16_MAX_METRES = 65.535
 
@@ -50,8 +52,17 @@ def read_image(path: str | Path) -> np.ndarray:
     return decode_image(Path(path).read_bytes())
 
 
+EIGHT_BIT_FORMATS = (".jpg", ".jpeg", ".webp")
+
+
 def encode_image(image: np.ndarray, ext: str = ".png", quality: int = 95) -> bytes:
-    """Encode an RGB(A) or grey image (``ext`` ".png", ".jpg", ".webp", ".tif")."""
+    """Encode an RGB(A) or grey image (``ext`` ".png", ".jpg", ".webp", ".tif"), bit depth
+    kept where the format holds it: JPEG and WebP are written 8-bit (``pixels.to_8bit``),
+    PNG 8 or 16-bit (float images as 16-bit), TIFF as given."""
+    if ext in EIGHT_BIT_FORMATS:
+        image = pixels.to_8bit(image)
+    elif ext == ".png" and image.dtype == np.float32:
+        image = pixels.to_16bit(image)
     params = [cv2.IMWRITE_JPEG_QUALITY, quality] if ext in (".jpg", ".jpeg") else []
     ok, encoded = cv2.imencode(ext, _rgb_to_bgr(image), params)
     if not ok:

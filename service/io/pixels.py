@@ -10,25 +10,41 @@ import cv2
 import numpy as np
 
 
+def to_8bit(image: np.ndarray) -> np.ndarray:
+    """The image as uint8, channels kept: 16-bit values scaled by 255/65535, float values
+    taken as 0..1 (clipped); uint8 images are returned as they are."""
+    if image.dtype == np.uint8:
+        return image
+    if image.dtype == np.uint16:
+        return np.rint(image.astype(np.float32) * np.float32(255.0 / 65535.0)).astype(np.uint8)
+    if image.dtype == np.float32:
+        return np.rint(np.clip(image, 0.0, 1.0) * 255.0).astype(np.uint8)
+    raise ValueError(f"image dtype must be uint8, uint16 or float32. Got {image.dtype}.")
+
+
+def to_16bit(image: np.ndarray) -> np.ndarray:
+    """The image as uint16, channels kept: 8-bit values scaled by 65535/255, float values
+    taken as 0..1 (clipped); uint16 images are returned as they are."""
+    if image.dtype == np.uint16:
+        return image
+    if image.dtype == np.uint8:
+        return image.astype(np.uint16) * np.uint16(257)
+    if image.dtype == np.float32:
+        return np.rint(np.clip(image, 0.0, 1.0) * 65535.0).astype(np.uint16)
+    raise ValueError(f"image dtype must be uint8, uint16 or float32. Got {image.dtype}.")
+
+
 def to_rgb8(image: np.ndarray) -> np.ndarray:
     """RGB uint8 (H, W, 3) from grey, RGB or RGBA images of dtype uint8, uint16 or float32.
 
-    Alpha is dropped; 16-bit values are scaled by 255/65535; float values are taken as 0..1.
+    Alpha is dropped; the bit depth as in ``to_8bit``.
     """
     if image.ndim == 2:
         image = image[:, :, None]
     if image.ndim != 3 or image.shape[2] not in (1, 2, 3, 4):
         raise ValueError(f"expected a grey, RGB or RGBA image. Got shape {image.shape}.")
     channels = image.shape[2]
-    colour = image[:, :, :3] if channels >= 3 else image[:, :, :1]
-    if image.dtype == np.uint8:
-        out = colour
-    elif image.dtype == np.uint16:
-        out = np.rint(colour.astype(np.float32) * np.float32(255.0 / 65535.0)).astype(np.uint8)
-    elif image.dtype == np.float32:
-        out = np.rint(np.clip(colour, 0.0, 1.0) * 255.0).astype(np.uint8)
-    else:
-        raise ValueError(f"image dtype must be uint8, uint16 or float32. Got {image.dtype}.")
+    out = to_8bit(image[:, :, :3] if channels >= 3 else image[:, :, :1])
     if out.shape[2] == 1:
         out = np.repeat(out, 3, axis=2)
     return np.ascontiguousarray(out)

@@ -10,6 +10,7 @@ from service.io.decode import DecodedImage, DecodeLimits, decode_panorama
 ERROR_RESPONSES = {
     status: {"model": ErrorResponse, "description": text}
     for status, text in {
+        401: "an API key is configured and X-API-Key is missing or wrong",
         413: "upload or image too large",
         415: "unsupported image format",
         422: "corrupt image, not 2:1, or invalid option",

@@ -2,19 +2,20 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, File, Query, UploadFile
+from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
 
-from service.api.resources import ResourcesDep
+from service.api.resources import API_KEY, ResourcesDep
 from service.api.responses import DEPTH_MEDIA_TYPES, encode_depth
 from service.api.routes.common import ERROR_RESPONSES, timed_decode
-from service.api.uploads import read_upload
+from service.api.uploads import REQUEST_BODY, read_upload
 
-router = APIRouter()
+router = APIRouter(dependencies=API_KEY)
 
 
 @router.post(
     "/depth",
+    openapi_extra={"requestBody": REQUEST_BODY},
     response_class=Response,
     responses={
         **ERROR_RESPONSES,
@@ -26,7 +27,7 @@ router = APIRouter()
 )
 async def depth(
     resources: ResourcesDep,
-    image: UploadFile = File(description="equirectangular panorama, 2:1"),
+    request: Request,
     depth_format: str = Query(
         "exr",
         alias="format",
@@ -35,7 +36,7 @@ async def depth(
     ),
 ) -> Response:
     """Depth of the panorama as given (no alignment), metres along the ray, input size."""
-    data = await read_upload(image, resources.settings.max_upload_bytes)
+    data = await read_upload(request, resources.settings.max_upload_bytes)
 
     def work() -> Response:
         decoded, _ = timed_decode(data, resources.settings.decode_limits())

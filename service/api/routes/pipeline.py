@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, File, Query, UploadFile
+from fastapi import APIRouter, Query, Request
 from fastapi.responses import JSONResponse, Response
 
-from service.api.resources import ResourcesDep
+from service.api.resources import API_KEY, ResourcesDep
 from service.api.responses import (
     EXR_MEDIA_TYPE,
     EXTENSIONS,
@@ -15,15 +15,16 @@ from service.api.responses import (
 )
 from service.api.routes.common import ERROR_RESPONSES, timed_decode
 from service.api.schemas import ImageFormat, ModelChoice, PipelineResponse
-from service.api.uploads import read_upload
+from service.api.uploads import REQUEST_BODY, read_upload
 from service.io import codecs
 from service.pipeline.engine import PipelineOptions, UprightOptions, parse_upright_vector
 
-router = APIRouter()
+router = APIRouter(dependencies=API_KEY)
 
 
 @router.post(
     "/pipeline",
+    openapi_extra={"requestBody": REQUEST_BODY},
     response_model=PipelineResponse,
     responses={
         **ERROR_RESPONSES,
@@ -36,7 +37,7 @@ router = APIRouter()
 )
 async def pipeline(
     resources: ResourcesDep,
-    image: UploadFile = File(description="equirectangular panorama, 2:1"),
+    request: Request,
     threshold_deg: float = Query(None, ge=0, le=180, description="psi (default: settings)"),
     derotate: bool = Query(True, description="rotate the depth back onto the input"),
     image_format: ImageFormat = Query("jpeg", description="format of the aligned image"),
@@ -47,7 +48,7 @@ async def pipeline(
     output: str = Query("json", pattern="^(json|multipart)$"),
 ) -> Response:
     """Align, estimate depth, and de-rotate it: D = R^-1(f_d(R(I, f_u(I))), f_u(I))."""
-    data = await read_upload(image, resources.settings.max_upload_bytes)
+    data = await read_upload(request, resources.settings.max_upload_bytes)
     settings = resources.settings
     psi = settings.default_threshold_deg if threshold_deg is None else threshold_deg
     options = PipelineOptions(

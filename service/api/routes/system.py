@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter
 from fastapi.responses import PlainTextResponse
 
-from service.api.resources import ResourcesDep
+from service.api.resources import API_KEY, ResourcesDep
 from service.api.routes.common import ERROR_RESPONSES
 from service.api.schemas import HealthResponse
 
@@ -24,13 +24,18 @@ async def readyz(resources: ResourcesDep) -> HealthResponse:
     return HealthResponse(status="ready")
 
 
-@router.get("/metrics", response_class=PlainTextResponse)
+@router.get(
+    "/metrics",
+    response_class=PlainTextResponse,
+    dependencies=API_KEY,
+    responses={401: ERROR_RESPONSES[401]},
+)
 async def metrics(resources: ResourcesDep) -> str:
     """Prometheus text: request counts and latencies, inference time per model."""
     return resources.metrics.render()
 
 
-@router.get("/models")
+@router.get("/models", dependencies=API_KEY, responses={401: ERROR_RESPONSES[401]})
 async def models(resources: ResourcesDep) -> dict:
     """The manifests of the loaded models."""
     return resources.engine.manifests()

@@ -2,22 +2,23 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, File, Query, UploadFile
+from fastapi import APIRouter, Query, Request
 from fastapi.responses import JSONResponse, Response
 
-from service.api.resources import ResourcesDep
+from service.api.resources import API_KEY, ResourcesDep
 from service.api.responses import EXTENSIONS, MEDIA_TYPES, upright_response
 from service.api.routes.common import ERROR_RESPONSES, timed_decode
 from service.api.schemas import ImageFormat, ModelChoice, UprightResponse
-from service.api.uploads import read_upload
+from service.api.uploads import REQUEST_BODY, read_upload
 from service.io import codecs
 from service.pipeline.engine import UprightOptions
 
-router = APIRouter()
+router = APIRouter(dependencies=API_KEY)
 
 
 @router.post(
     "/upright",
+    openapi_extra={"requestBody": REQUEST_BODY},
     response_model=UprightResponse,
     responses={
         **ERROR_RESPONSES,
@@ -29,7 +30,7 @@ router = APIRouter()
 )
 async def upright(
     resources: ResourcesDep,
-    image: UploadFile = File(description="equirectangular panorama, 2:1"),
+    request: Request,
     model: ModelChoice = Query("vectorup"),
     augment: bool = Query(True, description="test-time augmentation: 16 horizon views"),
     refine: bool = Query(True, description="sharpen with vanishing points of line segments"),
@@ -39,7 +40,7 @@ async def upright(
     image_format: ImageFormat = Query("jpeg", description="format of output=image"),
 ) -> Response:
     """Estimate the upright vector; optionally return the gravity-aligned image."""
-    data = await read_upload(image, resources.settings.max_upload_bytes)
+    data = await read_upload(request, resources.settings.max_upload_bytes)
     options = UprightOptions(model, augment, refine)
 
     def work() -> Response:
