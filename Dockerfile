@@ -1,16 +1,22 @@
-# upright360: the HTTP service with the bundled models (CPU).
-FROM python:3.11-slim
-
-RUN useradd --create-home --uid 10001 app
-WORKDIR /app
+# upright360: the HTTP service with the bundled models (CPU), in two stages.
+# Stage 1 builds a wheel of the runtime package (service/ only: no training code, no tests).
+FROM python:3.11-slim AS build
+WORKDIR /src
 COPY pyproject.toml README.md ./
 COPY service ./service
-COPY training ./training
+RUN pip wheel --no-cache-dir --no-deps --wheel-dir /wheels .
+
+# Stage 2: the runtime and models/, run as a non-root user; works with a read-only root
+# filesystem (compose mounts a tmpfs on /tmp, where several workers keep their metrics).
+FROM python:3.11-slim
+RUN useradd --create-home --uid 10001 app
+COPY --from=build /wheels /wheels
+# the README's first command, from a wheel instead of an editable checkout
+RUN pip install --no-cache-dir /wheels/*.whl && rm -rf /wheels
+WORKDIR /app
 COPY models ./models
-# the README's first command: install, then serve (here on all interfaces of the container)
-RUN python3 -m venv /app/.venv && . /app/.venv/bin/activate && pip install --no-cache-dir -e .
-ENV PATH="/app/.venv/bin:$PATH" \
-    UPRIGHT360_MODELS_DIR=/app/models
+ENV UPRIGHT360_MODELS_DIR=/app/models \
+    PYTHONDONTWRITEBYTECODE=1
 USER app
 EXPOSE 8000
 HEALTHCHECK --interval=15s --timeout=5s --start-period=60s --retries=3 \

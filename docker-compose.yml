@@ -30,4 +30,7 @@ services:
         limits:
           cpus: "2"
           memory: 3g
+    read_only: true  # the image needs no writable root filesystem
+    tmpfs:
+      - /tmp
     restart: unless-stopped

@@ -11,7 +11,7 @@
   time with every mantissa bit and with the service's ``exr_mantissa_bits``, at OpenEXR's
   default zlib level and at the service's ``exr_zip_level``.
 
-    python bench/bench_service.py [--requests 20] [--rounds 5]
+    python -m bench.bench_service [--requests 20] [--rounds 5]
 """
 
 from __future__ import annotations

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fastapi.testclient import TestClient
 
+from service.api.app import create_app
 from service.api.errors import INPUT_STATUS
+from service.api.settings import Settings
 from service.geometry import resample, sphere
 from service.io import codecs
 from service.synthetic import generate
+from tests.conftest import MODELS
 
 
 @pytest.fixture(scope="module")
@@ -67,3 +71,42 @@ def test_models_lists_the_engines_manifests(app_client):
     models = app_client.get("/models").json()
     assert set(models) == {"vectorup", "anglesup", "axis", "depth"}
     assert models["vectorup"]["name"] == "vectorup-int8"
+
+
+@pytest.fixture(scope="module")
+def guarded_client():
+    """The app with an API key and one CORS origin configured."""
+    settings = Settings(
+        models_dir=MODELS, api_key="s3cret-key", cors_origins=["https://viewer.example"]
+    )
+    with TestClient(create_app(settings)) as client:
+        yield client
+
+
+def test_an_api_key_guards_everything_but_health_and_readiness(guarded_client, room_jpeg):
+    assert guarded_client.get("/healthz").status_code == 200
+    assert guarded_client.get("/readyz").status_code == 200
+    for key in (None, "wrong", "s3cret-ke", "s3cret-key-and-more"):
+        headers = {} if key is None else {"X-API-Key": key}
+        response = guarded_client.get("/models", headers=headers)
+        assert response.status_code == 401 and response.json()["error"]["code"] == "unauthorized"
+        assert post(guarded_client, "/upright", room_jpeg).status_code == 401
+    good = {"X-API-Key": "s3cret-key"}
+    assert guarded_client.get("/models", headers=good).status_code == 200
+    files = {"image": ("p.jpg", room_jpeg)}
+    assert guarded_client.post("/upright", files=files, headers=good).status_code == 200
+
+
+def test_cors_is_off_by_default_and_allows_only_the_configured_origins(app_client, guarded_client):
+    origin = {"Origin": "https://viewer.example"}
+    assert "access-control-allow-origin" not in app_client.get("/healthz", headers=origin).headers
+    allowed = guarded_client.get("/healthz", headers=origin).headers
+    assert allowed["access-control-allow-origin"] == "https://viewer.example"
+    other = guarded_client.get("/healthz", headers={"Origin": "https://elsewhere.example"})
+    assert "access-control-allow-origin" not in other.headers
+
+
+def test_model_choices_come_from_the_loaded_set_only(app_client, room_jpeg):
+    for name in ("../../etc/passwd", "/tmp/x", "upright-int8", "depth"):
+        response = post(app_client, "/upright", room_jpeg, model=name)
+        assert response.status_code == 422, name

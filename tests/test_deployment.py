@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
+import zipfile
 
 import yaml
 
@@ -47,15 +49,52 @@ def test_compose_file_names_image_port_healthcheck_and_limits():
             assert (ROOT / "models" / f"{names[key]}.json").is_file(), names[key]
 
 
-def test_dockerfile_runs_the_readme_commands_as_non_root():
-    lines = (ROOT / "Dockerfile").read_text().splitlines()
-    text = "\n".join(lines)
-    install, _ = readme_commands()
-    assert "pip install --no-cache-dir -e ." in text and "pip install -e ." in install
-    assert '"upright360", "serve"' in text and "upright360 serve" in install
-    assert any(line.startswith("USER ") and "root" not in line for line in lines)
-    assert "HEALTHCHECK" in text and "/readyz" in text
-    assert "COPY models ./models" in text
+def test_dockerfile_builds_a_wheel_and_ships_only_the_runtime_and_models():
+    text = (ROOT / "Dockerfile").read_text()
+    build, runtime = text.split("\nFROM ", 2)[1:]
+    assert build.startswith("python:3.11-slim AS build") and "pip wheel" in build
+    assert "COPY training" not in text and "COPY tests" not in text
+    runtime_lines = runtime.splitlines()
+    assert "COPY --from=build /wheels /wheels" in runtime and " -e " not in runtime
+    _, install_test = readme_commands()
+    assert '"upright360", "serve"' in runtime and "pytest" in install_test
+    assert any(line.startswith("USER ") and "root" not in line for line in runtime_lines)
+    assert "HEALTHCHECK" in runtime and "/readyz" in runtime
+    assert "COPY models ./models" in runtime
+
+
+def test_compose_runs_on_a_read_only_root_filesystem():
+    service = yaml.safe_load((ROOT / "docker-compose.yml").read_text())["services"]["upright360"]
+    assert service["read_only"] is True and "/tmp" in service["tmpfs"]
+
+
+def test_the_wheel_holds_the_runtime_package_only(tmp_path):
+    """What the image's first stage builds from service/ alone: installs and imports."""
+    source = tmp_path / "src"
+    source.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, source / name)
+    shutil.copytree(ROOT / "service", source / "service")
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path / "wheels"),
+            str(source),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    (wheel,) = (tmp_path / "wheels").glob("upright360-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    assert any(n.startswith("service/api/") for n in names)
+    assert not any(n.startswith(("training/", "tests/", "bench/")) for n in names)
 
 
 def _threads_after_import(code: str, env: dict[str, str]) -> int:

@@ -130,7 +130,7 @@ def quantize_upright(
 
 
 def run(args: argparse.Namespace) -> int:
-    """The ``quantize-upright`` command (arguments in ``training.commands``)."""
+    """The ``quantize-upright`` command (arguments in ``service.cli.training``)."""
     models_dir = Path(args.models or DEFAULT_MODELS_DIR)
     hw = load_manifest(models_dir / f"{args.source}.json").input
     with tempfile.TemporaryDirectory() as tmp:

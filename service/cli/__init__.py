@@ -1,5 +1,5 @@
 """The ``upright360`` command line: serve, rotate, batch (in-process or against a server),
 the evaluation, synthetic data and training commands.
 
-The top layer: may import everything, and ``training.commands`` to register its commands.
+The top layer: may import everything, and the ``training`` package when a training command runs.
 """

@@ -10,11 +10,11 @@ from collections.abc import Sequence
 
 from service.cli import batch
 from service.cli import synthetic as synth_cli
+from service.cli import training as training_commands
 from service.evaluation import depth as eval_depth
 from service.evaluation import upright as eval_upright
 from service.geometry import resample, sphere
 from service.io import codecs
-from training import commands as training_commands
 
 
 def _rotate(args: argparse.Namespace) -> int:
@@ -75,8 +75,11 @@ def _add_rotate(sub: argparse._SubParsersAction) -> None:
 
 def _serve(args: argparse.Namespace) -> int:
     """Run uvicorn; with several workers, their metrics meet in a fresh folder
-    (``PROMETHEUS_MULTIPROC_DIR``, prometheus_client's multiprocess mode)."""
+    (``PROMETHEUS_MULTIPROC_DIR``, prometheus_client's multiprocess mode). On SIGTERM it stops
+    accepting connections and lets requests in flight finish (``graceful_timeout_s``)."""
     import uvicorn
+
+    from service.api.settings import Settings
 
     with tempfile.TemporaryDirectory(prefix="upright360-metrics-") as metrics_dir:
         if args.workers > 1:
@@ -87,6 +90,7 @@ def _serve(args: argparse.Namespace) -> int:
             host=args.host,
             port=args.port,
             workers=args.workers,
+            timeout_graceful_shutdown=Settings().graceful_timeout_s,
         )
     return 0
 

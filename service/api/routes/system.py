@@ -28,7 +28,14 @@ async def readyz(resources: ResourcesDep) -> HealthResponse:
     "/metrics",
     response_class=PlainTextResponse,
     dependencies=API_KEY,
-    responses={401: ERROR_RESPONSES[401]},
+    responses={  # the error is JSON, unlike the metrics themselves
+        401: {
+            "description": ERROR_RESPONSES[401]["description"],
+            "content": {
+                "application/json": {"schema": {"$ref": "#/components/schemas/ErrorResponse"}}
+            },
+        }
+    },
 )
 async def metrics(resources: ResourcesDep) -> str:
     """Prometheus text: request counts and latencies, inference time per model."""

@@ -1,8 +1,11 @@
-"""Training sub-commands of the ``upright360`` CLI; torch is imported only when one runs."""
+"""Training sub-commands of the ``upright360`` CLI: their arguments here, their work in the
+``training`` package, imported only when one runs (it needs the ``train`` extra and a source
+checkout; the runtime image ships neither)."""
 
 from __future__ import annotations
 
 import argparse
+import importlib
 
 from service.inference.manifest import DEFAULT_UPRIGHT_MODEL
 
@@ -72,9 +75,7 @@ def add_train_upright(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_upright(args: argparse.Namespace) -> int:
-    from training.upright_train import run
-
-    return run(args)
+    return _training("upright_train").run(args)
 
 
 def add_train_depth(sub: argparse._SubParsersAction) -> None:
@@ -101,9 +102,7 @@ def add_train_depth(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_depth(args: argparse.Namespace) -> int:
-    from training.depth_train import run
-
-    return run(args)
+    return _training("depth_train").run(args)
 
 
 def add_quantize_upright(sub: argparse._SubParsersAction) -> None:
@@ -127,9 +126,18 @@ def add_quantize_upright(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_quantize(args: argparse.Namespace) -> int:
-    from training.quantize import run
+    return _training("quantize").run(args)
 
-    return run(args)
+
+def _training(module: str):
+    """``training.<module>``, or a clear error where the training code is not installed."""
+    try:
+        return importlib.import_module(f"training.{module}")
+    except ModuleNotFoundError as exc:
+        raise ValueError(
+            f"this command needs the training code and the train extra: run it from a source "
+            f"checkout after pip install -e '.[train]' ({exc})"
+        ) from exc
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
