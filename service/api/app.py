@@ -10,6 +10,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException
 
 from service import __version__
@@ -17,6 +18,7 @@ from service.api import errors
 from service.api.metrics import Metrics, RequestMetricsMiddleware
 from service.api.resources import load_resources
 from service.api.routes import ROUTERS
+from service.api.routes.page import WEB
 from service.api.settings import Settings
 from service.errors import InputError
 
@@ -46,6 +48,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_exception_handler(Exception, errors.unexpected_error_handler)
     for router in ROUTERS:
         app.include_router(router)
+    app.mount("/static", StaticFiles(directory=WEB), name="static")
 
     def ready_metrics() -> Metrics | None:
         return metrics if getattr(app.state, "resources", None) else None

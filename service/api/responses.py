@@ -8,14 +8,15 @@ milliseconds. Binary results travel base64 inside JSON (``EncodedImage``) or as 
 from __future__ import annotations
 
 import base64
+import math
 import secrets
 
 import numpy as np
 
 from service.api.schemas import EncodedImage, InputInfo, PipelineResponse, UprightResponse
-from service.geometry import sphere
+from service.geometry import pointcloud, sphere
 from service.geometry.vanishing import Refinement
-from service.io import codecs
+from service.io import codecs, pixels
 from service.io.decode import DecodedImage
 from service.pipeline.depth import PipelineResult
 from service.pipeline.upright import UprightResult
@@ -23,6 +24,8 @@ from service.pipeline.upright import UprightResult
 MEDIA_TYPES = {"jpeg": "image/jpeg", "png": "image/png"}
 EXTENSIONS = {"jpeg": ".jpg", "png": ".png"}
 EXR_MEDIA_TYPE = "image/x-exr"
+PLY_MEDIA_TYPE = "application/x-ply"
+MAX_PLY_POINTS = 1 << 18
 DEPTH_MEDIA_TYPES = {"exr": EXR_MEDIA_TYPE, "png16": "image/png", "npy": "application/x-npy"}
 
 
@@ -116,6 +119,17 @@ def encode_depth(depth: np.ndarray, depth_format: str, mantissa_bits: int) -> by
     if depth_format == "npy":
         return codecs.encode_depth_npy(depth)
     return codecs.encode_depth_exr(depth, mantissa_bits)
+
+
+def point_cloud(image: np.ndarray, result: PipelineResult, frame: str) -> bytes:
+    """The pipeline's depth as a PLY point cloud in ``frame`` (``camera`` or ``gravity``),
+    coloured by the image its depth is aligned with, every n-th pixel so that at most
+    ``MAX_PLY_POINTS`` points remain."""
+    in_aligned_frame = result.applied and not result.derotated
+    colours = pixels.to_rgb8(result.aligned_image if in_aligned_frame else image)
+    step = max(1, math.ceil(math.sqrt(result.depth.size / MAX_PLY_POINTS)))
+    rotation = pointcloud.point_frame(result.vector, in_aligned_frame, frame)
+    return pointcloud.encode_ply(result.depth, colours, rotation, step)
 
 
 def multipart_body(parts: list[tuple[str, bytes]]) -> tuple[bytes, str]:

@@ -8,6 +8,7 @@ from pydantic import BaseModel, Field
 
 ModelChoice = Literal["vectorup", "anglesup"]
 ImageFormat = Literal["jpeg", "png"]
+PointFrame = Literal["camera", "gravity"]
 
 
 class ErrorDetail(BaseModel):

@@ -1,5 +1,5 @@
 """The HTTP routes, one router per endpoint group: parse, call the engine, shape the answer."""
 
-from service.api.routes import depth, pipeline, system, upright
+from service.api.routes import depth, page, pipeline, system, upright
 
-ROUTERS = (system.router, upright.router, depth.router, pipeline.router)
+ROUTERS = (system.router, upright.router, depth.router, pipeline.router, page.router)

@@ -9,13 +9,17 @@ from service.api.resources import API_KEY, ResourcesDep
 from service.api.responses import (
     EXR_MEDIA_TYPE,
     EXTENSIONS,
+    MAX_PLY_POINTS,
     MEDIA_TYPES,
+    PLY_MEDIA_TYPE,
     multipart_body,
     pipeline_response,
+    point_cloud,
 )
 from service.api.routes.common import ERROR_RESPONSES, timed_decode
-from service.api.schemas import ImageFormat, ModelChoice, PipelineResponse
+from service.api.schemas import ImageFormat, ModelChoice, PipelineResponse, PointFrame
 from service.api.uploads import REQUEST_BODY, read_upload
+from service.errors import InputError
 from service.io import codecs
 from service.pipeline.engine import PipelineOptions, UprightOptions, parse_upright_vector
 
@@ -46,11 +50,18 @@ async def pipeline(
     augment: bool = Query(True, description="test-time augmentation: 16 horizon views"),
     refine: bool = Query(True, description="sharpen with vanishing points of line segments"),
     output: str = Query("json", pattern="^(json|multipart)$"),
+    ply: PointFrame | None = Query(
+        None,
+        description="with output=multipart, a fourth part: the PLY point cloud (at most "
+        f"{MAX_PLY_POINTS} points) in the camera's frame or the gravity-aligned one",
+    ),
 ) -> Response:
     """Align, estimate depth, and de-rotate it: D = R^-1(f_d(R(I, f_u(I))), f_u(I))."""
     data = await read_upload(request, resources.settings.max_upload_bytes)
     settings = resources.settings
     psi = settings.default_threshold_deg if threshold_deg is None else threshold_deg
+    if ply is not None and output != "multipart":
+        raise InputError("invalid_request", "ply needs output=multipart")
     options = PipelineOptions(
         UprightOptions(model, augment, refine), psi, derotate, parse_upright_vector(upright)
     )
@@ -80,6 +91,8 @@ async def pipeline(
             (MEDIA_TYPES[image_format], aligned),
             (EXR_MEDIA_TYPE, exr),
         ]
+        if ply is not None:
+            parts.append((PLY_MEDIA_TYPE, point_cloud(decoded.image, result, ply)))
         content, content_type = multipart_body(parts)
         return Response(content, media_type=content_type)
 
