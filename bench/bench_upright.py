@@ -16,8 +16,8 @@ import argparse
 
 import numpy as np
 import onnxruntime as ort
-from timing import median_ms
 
+from bench.timing import median_ms
 from service.inference.upright import UprightEstimator
 
 

@@ -8,7 +8,7 @@ import sys
 import tempfile
 from collections.abc import Sequence
 
-from service.cli import batch
+from service.cli import archive, batch
 from service.cli import synthetic as synth_cli
 from service.cli import training as training_commands
 from service.evaluation import depth as eval_depth
@@ -120,6 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_serve(sub)
     _add_rotate(sub)
     batch.add_parsers(sub)
+    archive.add_parser(sub)
     eval_upright.add_parser(sub)
     eval_depth.add_parser(sub)
     _add_training(sub)

@@ -129,6 +129,26 @@ def _run_quantize(args: argparse.Namespace) -> int:
     return _training("quantize").run(args)
 
 
+def add_calibrate_confidence(sub: argparse._SubParsersAction) -> None:
+    """Register ``calibrate-confidence``."""
+    p = sub.add_parser(
+        "calibrate-confidence",
+        help="fit models/confidence.json on training-side data (needs the train extra)",
+    )
+    p.add_argument("--data", nargs="+", required=True, help="panorama folders (SOURCES.tsv)")
+    p.add_argument("--models", default=None, help="models folder (default: the shipped one)")
+    p.add_argument("--poses", type=int, default=40, help="poses per selection-fold panorama")
+    p.add_argument("--condition-share", type=float, default=0.5)
+    p.add_argument("--synthetic", type=int, default=200, help="unseen synthetic scenes")
+    p.add_argument("--seed", type=int, default=31)
+    p.add_argument("--out", default=None, help="default: <models>/confidence.json")
+    p.set_defaults(func=_run_calibrate)
+
+
+def _run_calibrate(args: argparse.Namespace) -> int:
+    return _training("calibrate").run(args)
+
+
 def _training(module: str):
     """``training.<module>``, or a clear error where the training code is not installed."""
     try:
@@ -145,3 +165,4 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     add_train_upright(sub)
     add_train_depth(sub)
     add_quantize_upright(sub)
+    add_calibrate_confidence(sub)

@@ -191,7 +191,11 @@ def evaluate(args: argparse.Namespace) -> dict:
         v.model: UprightEstimator.from_models_dir(args.models, v.model, args.threads)
         for v in variants
     }
-    axis = AxisClassifier.from_models_dir(args.models, args.axis_model, args.threads)
+    axis = (
+        AxisClassifier.from_models_dir(args.models, args.axis_model, args.threads)
+        if any(v.refine for v in variants)
+        else None
+    )
     engine = Engine(estimators, axis)  # the service's engine; the manifests' names as choices
     lattice = poses.dealt_poses(args.poses, len(paths), args.seed)
     rows = [(variant, condition) for condition in args.conditions for variant in variants]

@@ -18,6 +18,7 @@ import numpy as np
 from service.errors import InputError
 from service.geometry import resample, sphere
 from service.inference.axis import DEFAULT_AXIS_MODEL, AxisClassifier
+from service.inference.calibration import DEFAULT_CALIBRATION, ConfidenceCalibration
 from service.inference.depth import DepthEstimator, DepthPrediction
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
 from service.inference.upright import UprightEstimator
@@ -69,8 +70,9 @@ def parse_upright_vector(text: str | None) -> np.ndarray | None:
 
 
 class Engine:
-    """Upright estimators by choice name, the AxisUp that decides their axis and sign, an
-    optional depth model, and the threads they use.
+    """Upright estimators by choice name, the AxisUp that decides their axis and sign (needed
+    for the refinement), an optional depth model, the confidence calibration (loaded from
+    ``confidence.json`` beside the models when there is one), and the threads they use.
 
     ``image_threads``: threads of one full-size resampling (0: all cores). The line segments
     are detected on the engine's own two threads while the CNN runs. ``close`` ends them.
@@ -79,12 +81,14 @@ class Engine:
     def __init__(
         self,
         upright: Mapping[str, UprightEstimator],
-        axis: AxisClassifier,
+        axis: AxisClassifier | None,
         depth: DepthEstimator | None = None,
         image_threads: int = 1,
+        calibration: ConfidenceCalibration | None = None,
     ) -> None:
         self.upright = dict(upright)
         self.axis = axis
+        self.calibration = calibration
         self.depth = depth
         self.image_threads = image_threads
         self._line_pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="upright360-lines")
@@ -109,12 +113,14 @@ class Engine:
             for choice in UPRIGHT_CHOICES
         }
         axis = AxisClassifier.from_models_dir(models_dir, names.axis, upright_threads)
+        table = Path(models_dir) / DEFAULT_CALIBRATION
+        calibration = ConfidenceCalibration.load(table) if table.is_file() else None
         depth = (
             DepthEstimator.from_models_dir(models_dir, names.depth, depth_threads)
             if with_depth
             else None
         )
-        return cls(upright, axis, depth, image_threads)
+        return cls(upright, axis, depth, image_threads, calibration)
 
     def estimator(self, choice: str) -> UprightEstimator:
         """The upright estimator behind a choice name; ``ValueError`` for an unknown one."""
@@ -139,6 +145,7 @@ class Engine:
             options.refine,
             model_input=model_input,
             line_pool=self._line_pool,
+            calibration=self.calibration,
         )
 
     def estimate_depth(self, image: np.ndarray) -> DepthPrediction:
@@ -175,14 +182,16 @@ class Engine:
         blank = np.zeros((64, 128, 3), np.uint8)
         for estimator in self.upright.values():
             estimator.estimate(blank)
-        self.axis.decide(blank)
+        if self.axis is not None:
+            self.axis.decide(blank)
         if self.depth is not None:
             self.depth.predict(blank)
 
     def manifests(self) -> dict[str, dict]:
         """The loaded models' manifests by choice name (and ``depth``)."""
         out = {name: e.manifest.to_json() for name, e in self.upright.items()}
-        out["axis"] = self.axis.manifest.to_json()
+        if self.axis is not None:
+            out["axis"] = self.axis.manifest.to_json()
         if self.depth is not None:
             out["depth"] = self.depth.manifest.to_json()
         return out

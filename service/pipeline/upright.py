@@ -39,6 +39,7 @@ from service.geometry.vanishing import (
     room_axes,
 )
 from service.inference.axis import DOWN_AXIS, UP_AXIS, AxisClassifier, AxisDecision
+from service.inference.calibration import ConfidenceCalibration
 from service.inference.upright import UprightEstimate, UprightEstimator, agreement_confidence
 from service.io import pixels
 
@@ -73,6 +74,13 @@ def combined_confidence(model: float | None, lines: float, correction_deg: float
     correction (0.5 at 5 degrees; a CNN far off backs nothing). ``model`` None counts as 0."""
     backing = 0.0 if model is None else model * agreement_confidence(correction_deg)
     return 1.0 - (1.0 - backing) * (1.0 - lines)
+
+
+def calibrated(
+    calibration: ConfidenceCalibration | None, kind: str, raw: float | None
+) -> float | None:
+    """``raw`` through the calibration table of ``kind``, or as it is without one."""
+    return raw if calibration is None else calibration.apply(kind, raw)
 
 
 def frame_rotation(axes: list[np.ndarray]) -> np.ndarray:
@@ -165,9 +173,12 @@ def estimate_upright(
     refine: bool = True,
     model_input: np.ndarray | None = None,
     line_pool: Executor | None = None,
+    calibration: ConfidenceCalibration | None = None,
 ) -> UprightResult:
     """f_u(I): the CNN's up vector (with TTA); with ``refine``, sharpened by vanishing points
-    and its axis and sign decided by AxisUp (``axis_model``, needed then).
+    and its axis and sign decided by AxisUp (``axis_model``, needed then). ``calibration``
+    maps the raw confidence of a refined or line-free answer to its calibrated value (the raw
+    score without it).
 
     The lines search around the CNN's exact views (less often far off than the horizon
     views). Where they find nothing, the horizon views answer and AxisUp checks them. The
@@ -202,10 +213,10 @@ def estimate_upright(
     refine_ms = (time.perf_counter() - start) * 1000.0
     upright_ms = prior.inference_ms
     if refinement.refined:
-        confidence = (
-            combined_confidence(prior.confidence, refinement.confidence, refinement.correction_deg)
-            * decision.probability
+        raw = combined_confidence(
+            prior.confidence, refinement.confidence, refinement.correction_deg
         )
+        confidence = calibrated(calibration, "refined", raw * decision.probability)
         suspect = decision.probability < SURE_PROBABILITY
         return UprightResult(
             refinement.vector,
@@ -229,7 +240,8 @@ def estimate_upright(
         answer = model.estimate(model_input, first=up)
         upright_ms += answer.inference_ms
         vector = answer.vector
-    confidence = None if answer.confidence is None else answer.confidence * decision.probability
+    raw = None if answer.confidence is None else answer.confidence * decision.probability
+    confidence = calibrated(calibration, "line_free", raw)
     suspect = answer.flipped_suspect or decision.probability < SURE_PROBABILITY
     return UprightResult(
         vector,

@@ -1,0 +1,63 @@
+"""Calibrated confidence: the raw agreement scores mapped to the chance of being under 5 degrees.
+
+``models/confidence.json`` holds, for each kind of answer (``refined``: the lines found the
+vertical; ``line_free``: the CNN's horizon views answered), a monotone table of (raw score,
+share of answers under 5 degrees) fitted by isotonic regression on training-split poses and
+synthetic scenes (``upright360 calibrate-confidence``). ``confidence`` in the API is that
+share: an answer with confidence 0.95 was under 5 degrees in about 95% of such cases.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+KINDS = ("refined", "line_free")
+DEFAULT_CALIBRATION = "confidence.json"
+
+
+def isotonic(scores: np.ndarray, outcomes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The non-decreasing fit of ``outcomes`` (0/1) against ``scores`` (pool adjacent
+    violators): (knot scores, fitted values), one knot per pooled block, at its mean score."""
+    order = np.argsort(scores, kind="stable")
+    x, y = np.asarray(scores, float)[order], np.asarray(outcomes, float)[order]
+    blocks: list[list[float]] = []  # [sum of y, count, sum of x]
+    for xi, yi in zip(x, y, strict=True):
+        blocks.append([yi, 1.0, xi])
+        while len(blocks) > 1 and blocks[-2][0] / blocks[-2][1] > blocks[-1][0] / blocks[-1][1]:
+            total, count, xs = blocks.pop()
+            blocks[-1] = [blocks[-1][0] + total, blocks[-1][1] + count, blocks[-1][2] + xs]
+    knots = np.array([b[2] / b[1] for b in blocks])
+    values = np.array([b[0] / b[1] for b in blocks])
+    return knots, values
+
+
+@dataclass(frozen=True)
+class ConfidenceCalibration:
+    """Per kind of answer, knots (raw scores) and the calibrated values at them."""
+
+    tables: dict[str, tuple[np.ndarray, np.ndarray]]
+
+    @classmethod
+    def load(cls, path: str | Path) -> ConfidenceCalibration:
+        """Read a calibration file; ``ValueError`` naming it when missing or invalid."""
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+            tables = {
+                kind: (np.array(data[kind]["scores"], float), np.array(data[kind]["values"], float))
+                for kind in KINDS
+            }
+        except (OSError, KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"confidence calibration {path} is missing or invalid: {exc}") from exc
+        return cls(tables)
+
+    def apply(self, kind: str, score: float | None) -> float | None:
+        """The calibrated confidence of a raw ``score`` of an answer of ``kind``."""
+        if score is None:
+            return None
+        knots, values = self.tables[kind]
+        return float(np.interp(score, knots, values))

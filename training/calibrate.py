@@ -1,0 +1,87 @@
+"""``upright360 calibrate-confidence``: fit ``models/confidence.json`` on training-side data.
+
+The service's whole upright estimate (the engine, the shipped models, no calibration) runs on
+tilted poses of the training split's *selection fold* (``datasets.selection_fold``), half of
+them under a random capture condition, and on synthetic scenes the models never saw (seeds
+from 7,000,000). Each answer's raw score and whether it is under 5 degrees feed one isotonic
+fit per kind of answer (``refined``, ``line_free``; ``service.inference.calibration``). The
+validation split is not used. It prints, per kind, the count, the share under 5 degrees, the
+share flagged and the inverted answers without the flag.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from service.evaluation import conditions, datasets, poses
+from service.geometry import sphere
+from service.inference.calibration import DEFAULT_CALIBRATION, KINDS, isotonic
+from service.inference.manifest import DEFAULT_MODELS_DIR
+from service.pipeline.engine import Engine
+from service.synthetic import generate
+from training.upright_data import random_condition
+
+CALIBRATION_SCENES = 7_000_000  # first synthetic seed (training 1e6, quantize 6e6, eval-depth 4e6)
+
+
+def samples(args: argparse.Namespace):
+    """(tilted panorama, true up vector) pairs: the selection fold, then synthetic scenes."""
+    train, _ = datasets.split_real(datasets.real_panoramas(*args.data))
+    _, select = datasets.selection_fold(train)
+    lattice = poses.dealt_poses(args.poses, len(select), args.seed)
+    rng = np.random.default_rng(args.seed)
+    for i, panorama in enumerate(select):
+        upright = poses.load_rgb_panorama(panorama.path)
+        for v in lattice[i]:
+            condition = random_condition(rng, args.condition_share)
+            yield conditions.captured(upright, v, condition, rng), v
+    synthetic = sphere.fibonacci_upright_vectors(max(args.synthetic, 1))
+    for k in range(args.synthetic):
+        kind = "indoor" if k % 2 else "outdoor"
+        scene = generate(CALIBRATION_SCENES + k, height=512, kind=kind).rgb
+        yield poses.tilt(scene, synthetic[k]), synthetic[k]
+
+
+def run(args: argparse.Namespace) -> int:
+    """The ``calibrate-confidence`` command (arguments in ``service.cli.training``)."""
+    models = Path(args.models or DEFAULT_MODELS_DIR)
+    engine = Engine.load(models, with_depth=False)
+    engine.calibration = None  # the raw scores are what is being calibrated
+    records = {kind: [] for kind in KINDS}
+    total = (
+        len(datasets.selection_fold(datasets.split_real(datasets.real_panoramas(*args.data))[0])[1])
+        * args.poses
+        + args.synthetic
+    )
+    for image, v in tqdm(samples(args), total=total, desc="calibration"):
+        result = engine.estimate_upright(image)
+        kind = "refined" if result.refinement and result.refinement.refined else "line_free"
+        error = sphere.angular_error_deg(result.vector, v)
+        records[kind].append((result.confidence or 0.0, error, result.flipped_suspect))
+    engine.close()
+    tables = {
+        "data": f"selection fold of {' '.join(args.data)}, {args.poses} poses each "
+        f"(share {args.condition_share} under a capture condition), {args.synthetic} "
+        f"synthetic scenes from seed {CALIBRATION_SCENES}",
+        "seed": args.seed,
+    }
+    for kind, rows in records.items():
+        scores = np.array([r[0] for r in rows])
+        errors = np.array([r[1] for r in rows])
+        flags = np.array([r[2] for r in rows], bool)
+        knots, values = isotonic(scores, errors < 5) if rows else (np.array([0.0]), np.array([0.0]))
+        tables[kind] = {"scores": knots.tolist(), "values": values.tolist(), "count": len(rows)}
+        if rows:
+            print(
+                f"{kind}: {len(rows)} answers, {np.mean(errors < 5):.1%} under 5 deg, "
+                f"{np.mean(flags):.1%} flagged, {np.sum((errors > 90) & ~flags)} inverted unflagged"
+            )
+    out = Path(args.out or models / DEFAULT_CALIBRATION)
+    out.write_text(json.dumps(tables, indent=2) + "\n")
+    print(f"wrote {out}")
+    return 0
