@@ -9,10 +9,13 @@ RUN pip wheel --no-cache-dir --no-deps --wheel-dir /wheels .
 # Stage 2: the runtime and models/, run as a non-root user; works with a read-only root
 # filesystem (compose mounts a tmpfs on /tmp, where several workers keep their metrics).
 FROM python:3.11-slim
+# EXTRAS=ray adds Ray for archive jobs (docker compose --profile ray)
+ARG EXTRAS=""
 RUN useradd --create-home --uid 10001 app
 COPY --from=build /wheels /wheels
 # the README's first command, from a wheel instead of an editable checkout
-RUN pip install --no-cache-dir /wheels/*.whl && rm -rf /wheels
+RUN wheel=$(ls /wheels/*.whl) && pip install --no-cache-dir "$wheel${EXTRAS:+[$EXTRAS]}" \
+    && rm -rf /wheels
 WORKDIR /app
 COPY models ./models
 ENV UPRIGHT360_MODELS_DIR=/app/models \

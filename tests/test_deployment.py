@@ -63,6 +63,18 @@ def test_dockerfile_builds_a_wheel_and_ships_only_the_runtime_and_models():
     assert "COPY models ./models" in runtime
 
 
+def test_compose_profiles_for_a_proxy_and_a_ray_cluster_use_the_projects_image():
+    services = yaml.safe_load((ROOT / "docker-compose.yml").read_text())["services"]
+    assert services["proxy"]["profiles"] == ["proxy"]
+    conf = (ROOT / "deploy" / "nginx.conf").read_text()
+    assert "least_conn;" in conf and "server upright360:8000;" in conf
+    for name in ("ray-head", "ray-worker", "archive-job"):
+        assert services[name]["profiles"] == ["ray"]
+        assert services[name]["build"]["args"]["EXTRAS"] == "ray"
+    assert "--head" in services["ray-head"]["command"]
+    assert "ray-head:6379" in " ".join(services["archive-job"]["command"])
+
+
 def test_compose_runs_on_a_read_only_root_filesystem():
     service = yaml.safe_load((ROOT / "docker-compose.yml").read_text())["services"]["upright360"]
     assert service["read_only"] is True and "/tmp" in service["tmpfs"]

@@ -20,7 +20,7 @@ def test_readme_starts_with_two_commands():
     commands = readme_commands()
     assert len(commands) == 2
     assert "pip install -e ." in commands[0] and "upright360 serve" in commands[0]
-    assert "pip install -e '.[test,train]'" in commands[1] and "pytest" in commands[1]
+    assert "pip install -e '.[test,train,ray]'" in commands[1] and "pytest" in commands[1]
 
 
 def test_ci_runs_the_readme_test_command_verbatim():
