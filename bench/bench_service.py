@@ -11,7 +11,12 @@
   time with every mantissa bit and with the service's ``exr_mantissa_bits``, at OpenEXR's
   default zlib level and at the service's ``exr_zip_level``.
 
-    python -m bench.bench_service [--requests 20] [--rounds 5]
+    python -m bench.bench_service [--requests 20] [--rounds 5] [--image ROOM --outdoor-image HILL]
+
+The floors (``floor_parts``, measured in this process before the server starts, one thread):
+/upright's is the JPEG decode plus one batch-1 forward of the served upright model;
+/pipeline's adds one depth forward and two remaps of the input's size. Each p50 is printed as
+a ratio to its floor.
 """
 
 from __future__ import annotations
@@ -25,11 +30,17 @@ import statistics
 import time
 from pathlib import Path
 
+import cv2
 import httpx
 import numpy as np
 
+from bench.timing import median_ms
 from service.api.settings import Settings
+from service.evaluation import poses
 from service.geometry import resample, sphere
+from service.inference import preprocess
+from service.inference.depth import DepthEstimator
+from service.inference.upright import UprightEstimator
 from service.io import codecs
 from service.synthetic import describe, generate, render
 from tests.server import ROOT, running_server
@@ -49,6 +60,37 @@ def panorama_jpeg(height: int, seed: int = 3, lines: bool = True) -> bytes:
         scene = render(bare, min(height, 512)).rgb
     tilted = resample.rotate(scene, sphere.align_rotation(sphere.pitch_roll_to_vector(20, 30)).T)
     return codecs.encode_image(resize_image(tilted, (height, 2 * height)), ".jpg", 90)
+
+
+def photo_jpeg(path: str, pitch_roll: tuple[float, float] = (20.0, 30.0)) -> bytes:
+    """A real upright panorama tilted by ``pitch_roll`` at full size, 2048x1024 JPEG."""
+    upright = poses.load_rgb_panorama(path)
+    v = sphere.pitch_roll_to_vector(*pitch_roll)
+    return codecs.encode_image(poses.tilt(upright, v, (1024, 2048)), ".jpg", 90)
+
+
+def floor_parts(body: bytes, repeats: int = 15) -> dict[str, float]:
+    """What a request must cost at least, single-threaded, medians in ms: the JPEG decode,
+    one batch-1 forward of the served upright model, one of the depth model, one remap of the
+    decoded image (2048x1024) on a precomputed map."""
+    cv2.setNumThreads(1)
+    settings = Settings()
+    image = codecs.decode_image(body)
+    upright = UprightEstimator.from_models_dir(settings.models_dir, settings.upright_model, 1)
+    depth = DepthEstimator.from_models_dir(settings.models_dir, settings.depth_model, 1)
+    small = upright.model_input(image)
+    spec = depth.manifest.input
+    depth_input = preprocess.normalise(depth.model_input(image), spec.mean, spec.std)
+    rotation = sphere.align_rotation(sphere.pitch_roll_to_vector(20.0, 30.0))
+    maps = resample.sampling_map(rotation, image.shape[:2], image.shape[:2])
+    return {
+        "decode": median_ms(lambda: codecs.decode_image(body), repeats),
+        "upright forward": median_ms(lambda: upright.predict(small[None]), repeats),
+        "depth forward": median_ms(
+            lambda: depth.session.run(None, {spec.name: depth_input}), repeats
+        ),
+        "remap": median_ms(lambda: cv2.remap(image, *maps, cv2.INTER_LINEAR), repeats),
+    }
 
 
 def cpu_seconds(pid: int) -> float:
@@ -125,23 +167,34 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--requests", type=int, default=20, help="latency samples per path")
     parser.add_argument("--rounds", type=int, default=5, help="throughput rounds (1, 4 clients)")
+    parser.add_argument("--image", default=None, help="an upright room panorama (real photo)")
+    parser.add_argument("--outdoor-image", default=None, help="an upright line-free outdoor one")
     args = parser.parse_args()
-    body = panorama_jpeg(1024)
+    body = photo_jpeg(args.image) if args.image else panorama_jpeg(1024)
+    bare = (
+        photo_jpeg(args.outdoor_image)
+        if args.outdoor_image
+        else panorama_jpeg(1024, BARE_SEED, lines=False)
+    )
+    parts = floor_parts(body)
+    print("floors, one thread: " + ", ".join(f"{k} {v:.1f} ms" for k, v in parts.items()))
+    upright_floor = parts["decode"] + parts["upright forward"]
+    pipeline_floor = upright_floor + parts["depth forward"] + 2 * parts["remap"]
     env = {"UPRIGHT360_MODELS_DIR": str(ROOT / "models")}
     with running_server(env) as (url, pid):
         up = latencies(url, "/upright", body, args.requests)
-        up_bare = latencies(
-            url, "/upright", panorama_jpeg(1024, BARE_SEED, lines=False), args.requests
-        )
+        up_bare = latencies(url, "/upright", bare, args.requests)
         pipe = latencies(url, "/pipeline", body, args.requests)
         for label, times in (("", up), (" without lines", up_bare)):
+            p50 = statistics.median(times)
             print(
-                f"/upright 2048x1024 JPEG{label}, 1 client:  p50 {statistics.median(times):7.1f} "
-                f"ms  p90 {np.percentile(times, 90):7.1f} ms"
+                f"/upright 2048x1024 JPEG{label}, 1 client:  p50 {p50:7.1f} ms  "
+                f"p90 {np.percentile(times, 90):7.1f} ms  ({p50 / upright_floor:.2f}x its floor)"
             )
+        p50 = statistics.median(pipe)
         print(
-            f"/pipeline 2048x1024 JPEG, 1 client: p50 {statistics.median(pipe):7.1f} ms  "
-            f"p90 {np.percentile(pipe, 90):7.1f} ms"
+            f"/pipeline 2048x1024 JPEG, 1 client: p50 {p50:7.1f} ms  "
+            f"p90 {np.percentile(pipe, 90):7.1f} ms  ({p50 / pipeline_floor:.2f}x its floor)"
         )
         rounds: dict[int, list[tuple[float, ...]]] = {1: [], 4: []}
         for _ in range(args.rounds):  # alternating, so that a drift of the machine hits both

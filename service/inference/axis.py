@@ -51,14 +51,15 @@ def axis_permutation(transform: np.ndarray) -> np.ndarray:
     return np.argmax(back @ AXES.T, axis=1)
 
 
-def exact_axis_views(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The 4 quarter-turn column shifts x 2 mirrors of an (H, W, 3) model input.
+def exact_axis_views(image: np.ndarray, count: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """The first ``count`` of the 4 quarter-turn column shifts x 2 mirrors of an (H, W, 3)
+    model input, in the order identity, mirror, half turn, its mirror, the quarter turns.
 
-    Returns (views (8, H, W, 3), perms (8, 6)) with ``perms`` as in ``axis_permutation``.
+    Returns (views (count, H, W, 3), perms (count, 6)), ``perms`` as in ``axis_permutation``.
     """
     width = image.shape[1]
     views, perms = [], []
-    for quarter in range(4):
+    for quarter in (0, 2, 1, 3):
         shift = quarter * width // 4
         shifted = np.roll(image, shift, axis=1)
         to_view = sphere.column_shift_rotation(shift, width)
@@ -66,7 +67,7 @@ def exact_axis_views(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             views.append(shifted[:, ::-1] if mirrored else shifted)
             forward = sphere.MIRROR @ to_view if mirrored else to_view
             perms.append(axis_permutation(forward))
-    return np.stack(views), np.stack(perms)
+    return np.stack(views[:count]), np.stack(perms[:count])
 
 
 class AxisClassifier:
@@ -106,20 +107,16 @@ class AxisClassifier:
         )
         return np.asarray(out, np.float64)
 
-    def decide(self, image: np.ndarray, augment: bool = True) -> AxisDecision:
-        """The signed axis of ``image``'s frame that points up (any size, 2:1); ``augment``:
-        the mean over the 8 exact views."""
+    def decide(self, image: np.ndarray, views: int = 8) -> AxisDecision:
+        """The signed axis of ``image``'s frame that points up (any size, 2:1): the mean over
+        the first ``views`` exact views (``exact_axis_views``; 1: the image alone)."""
         model_input = self.model_input(image)
         start = time.perf_counter()
-        if augment:
-            views, perms = exact_axis_views(model_input)
-            per_view = self.predict(views)
-            probabilities = np.zeros(6)
-            for p, perm in zip(per_view, perms, strict=True):
-                np.add.at(probabilities, perm, p)
-            probabilities /= len(views)
-        else:
-            probabilities = self.predict(model_input[None])[0]
+        inputs, perms = exact_axis_views(model_input, views)
+        probabilities = np.zeros(6)
+        for p, perm in zip(self.predict(inputs), perms, strict=True):
+            np.add.at(probabilities, perm, p)
+        probabilities /= len(inputs)
         axis = int(np.argmax(probabilities))
         elapsed = (time.perf_counter() - start) * 1000.0
         return AxisDecision(probabilities, axis, float(probabilities[axis]), elapsed)

@@ -64,10 +64,14 @@ class DepthEstimator:
     def input_hw(self) -> tuple[int, int]:
         return self.manifest.input.height, self.manifest.input.width
 
+    def model_input(self, image: np.ndarray) -> np.ndarray:
+        """Any decoded panorama -> RGB uint8 at the model's input size (area downscale)."""
+        return preprocess.model_input(image, self.input_hw)
+
     def predict_model_size(self, image: np.ndarray) -> DepthPrediction:
         """Depth at the model's output size for one panorama."""
         spec = self.manifest.input
-        x = preprocess.model_input(image, self.input_hw)
+        x = self.model_input(image)
         start = time.perf_counter()
         raw = run_single_output(
             self.session, self.manifest, preprocess.normalise(x, spec.mean, spec.std)

@@ -45,6 +45,7 @@ from service.io import pixels
 
 WIDE_GATE_DEG = 45.0  # the search radius of ``find_vertical`` when the usual gate finds nothing
 SURE_PROBABILITY = 0.9  # AxisUp's choice below this probability is flagged (flipped_suspect)
+AXIS_VIEWS = 8  # AxisUp's test-time views (``AxisClassifier.decide``)
 
 
 @dataclass(frozen=True)
@@ -95,12 +96,16 @@ def frame_rotation(axes: list[np.ndarray]) -> np.ndarray:
 
 
 def choose_axis(
-    axis_input: np.ndarray, axes: list[np.ndarray], axis_model: AxisClassifier
+    axis_input: np.ndarray,
+    axes: list[np.ndarray],
+    axis_model: AxisClassifier,
+    views: int = AXIS_VIEWS,
 ) -> tuple[np.ndarray, AxisDecision]:
     """The signed frame axis that AxisUp sees pointing up, as a unit vector in the input's
-    frame, and its decision. ``axis_input``: the panorama at AxisUp's input size."""
+    frame, and its decision over ``views`` test-time views. ``axis_input``: the panorama at
+    AxisUp's input size."""
     rotation = frame_rotation(axes)
-    decision = axis_model.decide(resample.rotate(axis_input, rotation))
+    decision = axis_model.decide(resample.rotate(axis_input, rotation), views)
     return rotation.T @ decision.direction, decision
 
 
@@ -129,6 +134,7 @@ def refine_estimate(
     segments: LineSegments,
     axis_model: AxisClassifier,
     axis_input: np.ndarray,
+    axis_views: int = AXIS_VIEWS,
 ) -> tuple[Refinement, AxisDecision | None]:
     """The CNN's vector ``v0`` made exact by the lines, its axis and sign chosen by AxisUp.
 
@@ -143,7 +149,7 @@ def refine_estimate(
         return found, None
     vertical = found.vector
     axes = room_axes(segments, vertical) if found.manhattan_deg >= MIN_MANHATTAN_DEG else None
-    up, decision = choose_axis(axis_input, axes or [vertical], axis_model)
+    up, decision = choose_axis(axis_input, axes or [vertical], axis_model, axis_views)
     said = f"AxisUp: {decision.probability:.2f}"
     if sphere.angular_error_deg(up, vertical) < 1.0 and found.refined:
         return replace(found, reason=f"{found.reason}; {said}"), decision
@@ -174,11 +180,12 @@ def estimate_upright(
     model_input: np.ndarray | None = None,
     line_pool: Executor | None = None,
     calibration: ConfidenceCalibration | None = None,
+    axis_views: int = AXIS_VIEWS,
 ) -> UprightResult:
     """f_u(I): the CNN's up vector (with TTA); with ``refine``, sharpened by vanishing points
     and its axis and sign decided by AxisUp (``axis_model``, needed then). ``calibration``
     maps the raw confidence of a refined or line-free answer to its calibrated value (the raw
-    score without it).
+    score without it); ``axis_views``: AxisUp's test-time views.
 
     The lines search around the CNN's exact views (less often far off than the horizon
     views). Where they find nothing, the horizon views answer and AxisUp checks them. The
@@ -209,7 +216,9 @@ def estimate_upright(
     )
     segments = found.result() if found else detect_segments(rgb)
     start = time.perf_counter()
-    refinement, decision = refine_estimate(prior.vector, segments, axis_model, axis_input)
+    refinement, decision = refine_estimate(
+        prior.vector, segments, axis_model, axis_input, axis_views
+    )
     refine_ms = (time.perf_counter() - start) * 1000.0
     upright_ms = prior.inference_ms
     if refinement.refined:
@@ -231,7 +240,7 @@ def estimate_upright(
     if augment:
         answer = model.estimate(model_input)
         upright_ms += answer.inference_ms
-    up, decision = choose_axis(axis_input, [answer.vector], axis_model)
+    up, decision = choose_axis(axis_input, [answer.vector], axis_model, axis_views)
     upright_ms += decision.inference_ms
     vector = answer.vector
     if decision.axis == DOWN_AXIS:  # AxisUp sees the CNN's answer upside down
