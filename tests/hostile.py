@@ -9,8 +9,10 @@ import io
 import struct
 import zlib
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import cv2
+import httpx
 import numpy as np
 from PIL import Image
 
@@ -239,3 +241,46 @@ def cases() -> list[Case]:
         ),
     ]
     return corpus
+
+
+ENDPOINTS = ("/upright", "/depth", "/pipeline")
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of a process, MB (Linux /proc)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise RuntimeError("no VmRSS")
+
+
+@dataclass
+class CorpusRun:
+    """What the corpus got from a server: each case's (status, code), the cases answered
+    otherwise than documented, whether /healthz answered after each, and the server's memory
+    before and after (MB)."""
+
+    answers: list[tuple[Case, int, str | None]]
+    wrong: list[str]
+    healthy: bool
+    rss_before: float
+    rss_after: float
+
+
+def run_corpus(url: str, pid: int) -> CorpusRun:
+    """Send every case (cycling through the three estimating endpoints) after a warm-up."""
+    answers, wrong, healthy = [], [], True
+    with httpx.Client(base_url=url, timeout=60) as http:
+        warm = {"image": ("p.jpg", codecs.encode_image(panorama(), ".jpg"))}
+        for endpoint in ENDPOINTS:
+            http.post(endpoint, files=warm).raise_for_status()
+        before = rss_mb(pid)
+        for k, case in enumerate(cases()):
+            response = http.post(ENDPOINTS[k % 3], **case.request())
+            code = None if response.status_code == 200 else response.json()["error"]["code"]
+            answers.append((case, response.status_code, code))
+            if (response.status_code, code) != (case.status, case.code):
+                wrong.append(f"{case.name}: {response.status_code} {response.text[:120]}")
+            healthy &= http.get("/healthz").status_code == 200
+        after = rss_mb(pid)
+    return CorpusRun(answers, wrong, healthy, before, after)
