@@ -21,9 +21,8 @@ def main() -> None:
     for case, status, code in run.answers:
         print(f"{case.name:<40} {status} {code or ''}")
     documented = len(run.answers) - len(run.wrong)
-    print(
-        f"{documented} of {len(run.answers)} answered as documented; /healthz after each: {run.healthy}"
-    )
+    print(f"{documented} of {len(run.answers)} answered as documented")
+    print(f"/healthz answered after each: {run.healthy}")
     print(f"server RSS {run.rss_before:.0f} MB before, {run.rss_after:.0f} MB after")
     for line in run.wrong:
         print("NOT AS DOCUMENTED:", line)
