@@ -451,6 +451,18 @@ def test_room_axes_are_the_frame_of_the_room():
     assert np.linalg.det(rotation) == pytest.approx(1.0)
 
 
+def test_a_refused_candidate_is_not_handed_to_axisup():
+    # a dozen leaning trunks: refine_upright finds a candidate and refuses it; the policy keeps
+    # the CNN's vector instead of letting AxisUp turn the weak candidate into an answer
+    v = TILTS[1]
+    sparse = tilted(leaning_trunks(count=12), v)
+    v0 = perturb(v, 12.0)
+    candidate = refine_upright(sparse, v0)
+    assert not candidate.refined and not math.isnan(candidate.correction_deg)
+    result, decision = decide(sparse, v0)
+    assert not result.refined and decision is None
+
+
 @pytest.mark.parametrize("name", ["constant", "noise", "clouds"])
 def test_without_lines_there_is_no_vertical_to_decide(name):
     image = lineless_images()[name]

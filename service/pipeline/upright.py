@@ -109,24 +109,24 @@ def choose_axis(
     return rotation.T @ decision.direction, decision
 
 
-def find_vertical(v0: np.ndarray, segments: LineSegments) -> Refinement:
+def find_vertical(v0: np.ndarray, segments: LineSegments) -> tuple[Refinement, bool]:
     """The vertical vanishing point near the CNN's ``v0``: within 30 degrees, else within
     ``WIDE_GATE_DEG`` with Manhattan evidence only, else the strongest room frame anywhere
-    (returned with ``refined`` False and its vector, for ``choose_axis`` to judge). A result
-    without a candidate has a NaN ``correction_deg``."""
+    (``refined`` False, for ``choose_axis`` to judge). Returns it and whether one was found;
+    without one, the 30-degree search's refusal (its ``reason`` says why)."""
     candidate = refine_upright(None, v0, segments=segments)
     if candidate.refined:
-        return candidate
+        return candidate, True
     frame_only = {"min_support_share": math.inf, "min_converging_lines": math.inf}
     wide = refine_upright(
         None, v0, max_deviation_deg=WIDE_GATE_DEG, segments=segments, **frame_only
     )
     if wide.refined:
-        return wide
+        return wide, True
     anywhere = refine_upright(None, v0, max_deviation_deg=90.0, segments=segments, **frame_only)
     if anywhere.manhattan_deg >= MIN_MANHATTAN_DEG and not math.isnan(anywhere.correction_deg):
-        return replace(anywhere, reason="room frame far from the CNN's vector")
-    return candidate
+        return replace(anywhere, reason="room frame far from the CNN's vector"), True
+    return candidate, False
 
 
 def refine_estimate(
@@ -144,8 +144,8 @@ def refine_estimate(
     chosen if they refuse). Without any vertical, the refinement is not ``refined`` and the
     decision None.
     """
-    found = find_vertical(v0, segments)
-    if math.isnan(found.correction_deg):
+    found, usable = find_vertical(v0, segments)
+    if not usable:
         return found, None
     vertical = found.vector
     axes = room_axes(segments, vertical) if found.manhattan_deg >= MIN_MANHATTAN_DEG else None
