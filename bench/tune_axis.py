@@ -19,8 +19,9 @@ import numpy as np
 
 from service.evaluation import conditions, datasets, poses
 from service.geometry import sphere
+from service.inference.axis import DEFAULT_AXIS_MODEL, AxisViews
 from service.inference.manifest import DEFAULT_MODELS_DIR
-from service.pipeline.engine import Engine
+from service.pipeline.engine import Engine, ModelNames
 from service.pipeline.upright import estimate_upright
 from service.synthetic import generate
 from training.upright_data import random_condition
@@ -53,12 +54,19 @@ def main() -> None:
     parser.add_argument("--poses", type=int, default=12, help="per selection-fold panorama")
     parser.add_argument("--condition-share", type=float, default=0.5)
     parser.add_argument("--synthetic", type=int, default=60)
-    parser.add_argument("--views", type=int, nargs="+", default=[1, 2, 4, 8])
+    parser.add_argument(
+        "--views",
+        type=AxisViews.parse,
+        nargs="+",
+        default=[AxisViews.parse(text) for text in ("1", "2", "4", "8", "8:2:0.98")],
+        help="count or count:first:sure (AxisViews)",
+    )
     parser.add_argument("--thresholds", type=float, nargs="+", default=[0.6, 0.8, 0.9, 0.95])
     parser.add_argument("--models", default=str(DEFAULT_MODELS_DIR))
+    parser.add_argument("--axis-model", default=DEFAULT_AXIS_MODEL, help="AxisUp manifest name")
     parser.add_argument("--seed", type=int, default=53)
     args = parser.parse_args()
-    engine = Engine.load(args.models, with_depth=False)
+    engine = Engine.load(args.models, ModelNames(axis=args.axis_model), with_depth=False)
     model = engine.upright["vectorup"]
     data = samples(args)
     print(f"{len(data)} samples (selection fold and {args.synthetic} synthetic scenes)")
@@ -79,7 +87,8 @@ def main() -> None:
             for t in args.thresholds
         )
         print(
-            f"views {views}: {np.mean(errors < 5):.1%} <5, {np.mean(errors < 12):.1%} <12, "
+            f"views {views.count}:{views.first}:{views.sure}: {np.mean(errors < 5):.1%} <5, "
+            f"{np.mean(errors < 12):.1%} <12, "
             f"inverted {inverted.sum()}; {by_threshold}; median {np.median(times):.0f} ms"
         )
     engine.close()

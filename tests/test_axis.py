@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 
 from service.geometry import sphere
-from service.inference.axis import AXES, axis_permutation, exact_axis_views
+from service.inference.axis import (
+    AXES,
+    AxisClassifier,
+    AxisViews,
+    axis_permutation,
+    exact_axis_views,
+)
+from service.synthetic import generate
+from tests.conftest import MODELS
 
 
 def spot_image(direction: np.ndarray, height: int = 32) -> np.ndarray:
@@ -37,3 +45,15 @@ def test_the_first_views_are_identity_and_mirror():
     np.testing.assert_array_equal(views[1], image[:, ::-1])
     np.testing.assert_array_equal(perms[0], np.arange(6))
     assert list(axis_permutation(sphere.MIRROR)) == [0, 1, 3, 2, 4, 5]
+
+
+def test_the_early_exit_answers_with_the_first_views_only_when_they_are_sure():
+    axis = AxisClassifier.from_models_dir(MODELS, threads=1)
+    image = generate(12, height=128, kind="indoor").rgb
+    two, eight = axis.decide(image, AxisViews(2)), axis.decide(image, AxisViews(8))
+    assert not np.allclose(two.probabilities, eight.probabilities)
+    early = axis.decide(image, AxisViews(8, first=2, sure=0.0))  # always sure enough
+    np.testing.assert_allclose(early.probabilities, two.probabilities, atol=1e-6)
+    never = axis.decide(image, AxisViews(8, first=2, sure=1.01))  # never sure enough
+    np.testing.assert_allclose(never.probabilities, eight.probabilities, atol=1e-6)
+    assert np.isclose(eight.probabilities.sum(), 1.0)

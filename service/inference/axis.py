@@ -28,6 +28,23 @@ DEFAULT_AXIS_MODEL = "upright-axis"
 
 
 @dataclass(frozen=True)
+class AxisViews:
+    """How many test-time views AxisUp averages (the first ``count`` of ``exact_axis_views``),
+    and an early exit: the first ``first`` views answer alone when their mean gives the chosen
+    axis a probability of at least ``sure`` (``first`` 0: always every view)."""
+
+    count: int = 8
+    first: int = 0
+    sure: float = 1.0
+
+    @classmethod
+    def parse(cls, text: str) -> AxisViews:
+        """``"8"`` or ``"8:2:0.98"`` (count, first, sure)."""
+        parts = text.split(":")
+        return cls(int(parts[0]), *(int(parts[1]), float(parts[2])) if len(parts) == 3 else ())
+
+
+@dataclass(frozen=True)
 class AxisDecision:
     """The six probabilities (``AXES`` order) for the input's frame, the chosen axis index
     and its probability, and the time of the passes (milliseconds)."""
@@ -107,16 +124,22 @@ class AxisClassifier:
         )
         return np.asarray(out, np.float64)
 
-    def decide(self, image: np.ndarray, views: int = 8) -> AxisDecision:
-        """The signed axis of ``image``'s frame that points up (any size, 2:1): the mean over
-        the first ``views`` exact views (``exact_axis_views``; 1: the image alone)."""
+    def decide(self, image: np.ndarray, views: AxisViews | None = None) -> AxisDecision:
+        """The signed axis of ``image``'s frame that points up (any size, 2:1): the mean of
+        its probabilities over the test-time ``views`` (default: all eight)."""
+        views = views or AxisViews()
         model_input = self.model_input(image)
         start = time.perf_counter()
-        inputs, perms = exact_axis_views(model_input, views)
-        probabilities = np.zeros(6)
-        for p, perm in zip(self.predict(inputs), perms, strict=True):
-            np.add.at(probabilities, perm, p)
-        probabilities /= len(inputs)
+        inputs, perms = exact_axis_views(model_input, views.count)
+        per_view = np.zeros((len(inputs), 6))
+        head = views.first if 0 < views.first < len(inputs) else len(inputs)
+        for k, p in zip(range(head), self.predict(inputs[:head]), strict=True):
+            per_view[k, perms[k]] = p
+        if head < len(inputs) and per_view[:head].mean(axis=0).max() < views.sure:
+            for k, p in zip(range(head, len(inputs)), self.predict(inputs[head:]), strict=True):
+                per_view[k, perms[k]] = p
+            head = len(inputs)
+        probabilities = per_view[:head].mean(axis=0)
         axis = int(np.argmax(probabilities))
         elapsed = (time.perf_counter() - start) * 1000.0
         return AxisDecision(probabilities, axis, float(probabilities[axis]), elapsed)

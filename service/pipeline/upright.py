@@ -38,14 +38,20 @@ from service.geometry.vanishing import (
     refine_upright,
     room_axes,
 )
-from service.inference.axis import DOWN_AXIS, UP_AXIS, AxisClassifier, AxisDecision
+from service.inference.axis import (
+    DOWN_AXIS,
+    UP_AXIS,
+    AxisClassifier,
+    AxisDecision,
+    AxisViews,
+)
 from service.inference.calibration import ConfidenceCalibration
 from service.inference.upright import UprightEstimate, UprightEstimator, agreement_confidence
 from service.io import pixels
 
 WIDE_GATE_DEG = 45.0  # the search radius of ``find_vertical`` when the usual gate finds nothing
 SURE_PROBABILITY = 0.9  # AxisUp's choice below this probability is flagged (flipped_suspect)
-AXIS_VIEWS = 8  # AxisUp's test-time views (``AxisClassifier.decide``)
+AXIS_VIEWS = AxisViews()  # AxisUp's test-time views (``AxisClassifier.decide``)
 
 
 @dataclass(frozen=True)
@@ -99,7 +105,7 @@ def choose_axis(
     axis_input: np.ndarray,
     axes: list[np.ndarray],
     axis_model: AxisClassifier,
-    views: int = AXIS_VIEWS,
+    views: AxisViews = AXIS_VIEWS,
 ) -> tuple[np.ndarray, AxisDecision]:
     """The signed frame axis that AxisUp sees pointing up, as a unit vector in the input's
     frame, and its decision over ``views`` test-time views. ``axis_input``: the panorama at
@@ -134,7 +140,7 @@ def refine_estimate(
     segments: LineSegments,
     axis_model: AxisClassifier,
     axis_input: np.ndarray,
-    axis_views: int = AXIS_VIEWS,
+    axis_views: AxisViews = AXIS_VIEWS,
 ) -> tuple[Refinement, AxisDecision | None]:
     """The CNN's vector ``v0`` made exact by the lines, its axis and sign chosen by AxisUp.
 
@@ -180,7 +186,7 @@ def estimate_upright(
     model_input: np.ndarray | None = None,
     line_pool: Executor | None = None,
     calibration: ConfidenceCalibration | None = None,
-    axis_views: int = AXIS_VIEWS,
+    axis_views: AxisViews = AXIS_VIEWS,
 ) -> UprightResult:
     """f_u(I): the CNN's up vector (with TTA); with ``refine``, sharpened by vanishing points
     and its axis and sign decided by AxisUp (``axis_model``, needed then). ``calibration``
