@@ -110,3 +110,22 @@ def test_model_choices_come_from_the_loaded_set_only(app_client, room_jpeg):
     for name in ("../../etc/passwd", "/tmp/x", "upright-int8", "depth"):
         response = post(app_client, "/upright", room_jpeg, model=name)
         assert response.status_code == 422, name
+
+
+def test_the_pipeline_sends_a_point_cloud_as_a_fourth_part(app_client, room_jpeg):
+    response = post(app_client, "/pipeline", room_jpeg, output="multipart", ply="gravity")
+    assert response.status_code == 200
+    boundary = response.headers["content-type"].split("boundary=")[1].encode()
+    parts = response.content.split(b"--" + boundary)[1:-1]
+    types = [part.split(b"\r\n")[1].decode() for part in parts]
+    assert types == [
+        "Content-Type: application/json",
+        "Content-Type: image/jpeg",
+        "Content-Type: image/x-exr",
+        "Content-Type: application/x-ply",
+    ]
+    ply = parts[3].split(b"\r\n\r\n", 1)[1]
+    count = int(ply.split(b"element vertex ")[1].split(b"\n")[0])
+    assert ply.startswith(b"ply\nformat binary_little_endian 1.0\n") and 0 < count <= 1 << 18
+    response = post(app_client, "/pipeline", room_jpeg, ply="gravity")  # JSON has no parts
+    assert response.status_code == 422 and response.json()["error"]["code"] == "invalid_request"
