@@ -20,7 +20,7 @@ from service.geometry import resample, sphere
 from service.inference.axis import DEFAULT_AXIS_MODEL, AxisClassifier
 from service.inference.calibration import DEFAULT_CALIBRATION, ConfidenceCalibration
 from service.inference.depth import DepthEstimator, DepthPrediction
-from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
+from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL, load_manifest
 from service.inference.upright import UprightEstimator
 from service.pipeline.depth import DEFAULT_THRESHOLD_DEG, PipelineResult, run_pipeline
 from service.pipeline.upright import UprightResult, estimate_upright
@@ -104,22 +104,22 @@ class Engine:
         with_depth: bool = True,
     ) -> Engine:
         """Load every model of ``names`` from ``models_dir``; ``ValueError`` naming the file
-        that is missing or unreadable."""
+        that is missing or unreadable. Every manifest and model file is checked for presence
+        before any session is made, so a missing one stops a start at once."""
         names = names or ModelNames()
-        upright = {
-            choice: UprightEstimator.from_models_dir(
-                models_dir, getattr(names, choice), upright_threads
-            )
-            for choice in UPRIGHT_CHOICES
+        wanted = [*UPRIGHT_CHOICES, "axis", *(["depth"] if with_depth else [])]
+        manifests = {
+            choice: load_manifest(Path(models_dir) / f"{getattr(names, choice)}.json")
+            for choice in wanted
         }
-        axis = AxisClassifier.from_models_dir(models_dir, names.axis, upright_threads)
+        for manifest in manifests.values():
+            if not manifest.path.is_file():
+                raise ValueError(f"model file not found: {manifest.path}")
+        upright = {c: UprightEstimator(manifests[c], upright_threads) for c in UPRIGHT_CHOICES}
+        axis = AxisClassifier(manifests["axis"], upright_threads)
         table = Path(models_dir) / DEFAULT_CALIBRATION
         calibration = ConfidenceCalibration.load(table) if table.is_file() else None
-        depth = (
-            DepthEstimator.from_models_dir(models_dir, names.depth, depth_threads)
-            if with_depth
-            else None
-        )
+        depth = DepthEstimator(manifests["depth"], depth_threads) if with_depth else None
         return cls(upright, axis, depth, image_threads, calibration)
 
     def estimator(self, choice: str) -> UprightEstimator:
