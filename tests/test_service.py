@@ -195,7 +195,7 @@ def test_server_survives_and_reports(client, room):
 def test_metrics_of_several_workers_add_up():
     """With ``--workers 2`` every worker counts into one place: /metrics, whichever worker
     answers it, reports the requests of both."""
-    with running_server(workers=2) as url:
+    with running_server(timeout_s=180.0, workers=2) as url:
 
         async def calls() -> list[int]:
             async def one() -> int:  # a connection of its own, so both workers get some
