@@ -169,6 +169,13 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5, help="throughput rounds (1, 4 clients)")
     parser.add_argument("--image", default=None, help="an upright room panorama (real photo)")
     parser.add_argument("--outdoor-image", default=None, help="an upright line-free outdoor one")
+    parser.add_argument(
+        "--baseline-checkout",
+        type=Path,
+        default=None,
+        help="another checkout (e.g. an earlier commit) whose server answers the same requests "
+        "in this run, with its own models: the p50 ratios new / baseline",
+    )
     args = parser.parse_args()
     body = photo_jpeg(args.image) if args.image else panorama_jpeg(1024)
     bare = (
@@ -196,6 +203,17 @@ def main() -> None:
             f"/pipeline 2048x1024 JPEG, 1 client: p50 {p50:7.1f} ms  "
             f"p90 {np.percentile(pipe, 90):7.1f} ms  ({p50 / pipeline_floor:.2f}x its floor)"
         )
+        if args.baseline_checkout:
+            baseline_env = {"UPRIGHT360_MODELS_DIR": str(args.baseline_checkout / "models")}
+            with running_server(baseline_env, checkout=args.baseline_checkout) as (old_url, _):
+                for label, path, data, new in (
+                    ("/upright", "/upright", body, up),
+                    ("/upright without lines", "/upright", bare, up_bare),
+                    ("/pipeline", "/pipeline", body, pipe),
+                ):
+                    old = statistics.median(latencies(old_url, path, data, args.requests))
+                    ratio = statistics.median(new) / old
+                    print(f"baseline {label}: p50 {old:7.1f} ms; this checkout {ratio:.2f}x it")
         rounds: dict[int, list[tuple[float, ...]]] = {1: [], 4: []}
         for _ in range(args.rounds):  # alternating, so that a drift of the machine hits both
             for clients, measured in rounds.items():

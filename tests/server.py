@@ -25,21 +25,32 @@ def free_port() -> int:
 
 @contextmanager
 def running_server(
-    env: dict[str, str] | None = None, timeout_s: float = 60.0, workers: int = 1
+    env: dict[str, str] | None = None,
+    timeout_s: float = 60.0,
+    workers: int = 1,
+    checkout: Path | None = None,
 ) -> Iterator[tuple[str, int]]:
     """Start ``upright360 serve`` on a free port; yield (base URL, pid) once /readyz answers.
 
     ``env`` adds to the environment (``UPRIGHT360_*`` settings). The server's output goes to
     a temporary file (a pipe nobody reads would fill and stall it), shown if it fails to start.
+    ``checkout``: another checkout of the project to serve (an earlier commit, for a baseline
+    measured in the same run), whose CLI module may be the older ``service.cli``.
     """
     port = free_port()
     environment = {**os.environ, **(env or {})}
-    command = [sys.executable, "-m", "service.cli.main", "serve", "--port", str(port)]
+    root = checkout or ROOT
+    module = (
+        "service.cli.main" if (root / "service" / "cli" / "main.py").is_file() else "service.cli"
+    )
+    if checkout is not None:
+        environment["PYTHONPATH"] = str(checkout)
+    command = [sys.executable, "-m", module, "serve", "--port", str(port)]
     with tempfile.TemporaryFile() as log:
         process = subprocess.Popen(
             [*command, "--workers", str(workers)],
             env=environment,
-            cwd=ROOT,
+            cwd=root,
             stdout=log,
             stderr=subprocess.STDOUT,
         )
