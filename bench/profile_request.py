@@ -53,9 +53,8 @@ def main() -> None:
     rows = sorted(stats.stats.items(), key=lambda item: item[1][3], reverse=True)
     for (path, line, name), (_, _, _, cumulative, _) in rows[: args.top]:
         where = f"{path.split('site-packages/')[-1].split('/work/main/')[-1]}:{line}"
-        print(
-            f"{1000 * cumulative / args.repeats:8.1f} ms {cumulative / total:6.1%}  {name} ({where})"
-        )
+        per_request = 1000 * cumulative / args.repeats
+        print(f"{per_request:8.1f} ms {cumulative / total:6.1%}  {name} ({where})")
     engine.close()
 
 
