@@ -312,18 +312,19 @@ def rotate_depth(
             return np.roll(depth, shift, axis=1)
     padded = pad_for_sampling(depth, 1)
     block = np.ones((2, 2), np.uint8)
-    # min / max over the 2x2 block whose top-left pixel is the sample's floor, one image.
+    # Whether the 2x2 block whose top-left pixel is a sample's floor is one valid surface: a
+    # property of the source pixel, computed once at the source's size.
     block_min = cv2.erode(padded, block, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
     block_max = cv2.dilate(padded, block, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
-    bounds = np.dstack([block_min, block_max])
-    step = np.float32(1.0 + max_relative_step)
+    smooth_block = (block_min > 0) & (block_max <= block_min * np.float32(1.0 + max_relative_step))
+    smooth_block = smooth_block.astype(np.uint8)
 
     def sample(maps: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
         corner_maps = (maps[0] - np.float32(0.5), maps[1] - np.float32(0.5))
-        low, high = cv2.split(remap(bounds, corner_maps, cv2.INTER_NEAREST))
-        smooth = (low > 0) & (high <= low * step)
-        linear = remap(padded, maps, cv2.INTER_LINEAR)
-        return np.where(smooth, linear, remap(padded, maps, cv2.INTER_NEAREST))
+        rough = remap(smooth_block, corner_maps, cv2.INTER_NEAREST) == 0
+        out = remap(padded, maps, cv2.INTER_LINEAR)
+        out[rough] = remap(padded, maps, cv2.INTER_NEAREST)[rough]
+        return out
 
     out = np.empty((out_h, out_w), np.float32)
     return _sample_blocks(rotation, depth.shape, out, 1, sample, threads)
