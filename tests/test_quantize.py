@@ -36,7 +36,7 @@ def test_shipped_int8_model_gives_the_same_answers_on_every_x86_cpu():
     to at most 2 * 255 * 64 = 32640, so the int16 sums of AVX2 / AVX-512 without VNNI cannot
     saturate and the fused int8 kernels compute the exact integer result on every x86 CPU. So
     they agree, within rounding, with the graph's float QDQ semantics (graph optimisations off:
-    no int8 kernels, the same on every CPU). Measured on 12 scenes: median 0.25, max 1.43 deg;
+    no int8 kernels, the same on every CPU). Measured on 12 scenes: median 0.31, max 1.52 deg;
     the previous 8-bit copy, on an AVX2 CPU without VNNI: median 1.29, max 5.67 deg."""
     path = DEFAULT_MODELS_DIR / "upright-int8.onnx"
     weights = [
@@ -68,7 +68,8 @@ def test_shipped_int8_model_gives_the_same_answers_on_every_x86_cpu():
 
 
 def test_shipped_int8_model_follows_the_float_model():
-    """Measured (the same on every x86 CPU, see above): median gap 0.87, max 3.16 deg."""
+    """Measured (the same on every x86 CPU, see above): median gap 1.10, max 3.98 deg; median
+    error 4.04 deg float, 4.25 deg int8."""
     manifest = load_manifest(DEFAULT_MODELS_DIR / "upright-int8.json")
     source = load_manifest(DEFAULT_MODELS_DIR / "upright.json")
     assert manifest.name == "vectorup-int8"

@@ -68,9 +68,18 @@ def export_upright(model: torch.nn.Module, path: Path, hw: tuple[int, int], stat
             "input": input_spec(hw),
             "output": output_spec,
             "model_card": "UPRIGHT_MODEL_CARD.md",
-            "training": {"samples": state["samples"], "best_selection_metric": state["best"]},
+            "training": _training_record(state, "best_selection_metric"),
         },
     )
+
+
+def _training_record(state: dict, best_key: str) -> dict:
+    """The manifest's ``training`` block: samples trained, the best checkpoint's figure and
+    the samples at which it was reached."""
+    best_at = next(
+        (r["samples"] for r in state.get("history", []) if state["best"] in r.values()), None
+    )
+    return {"samples": state["samples"], best_key: state["best"], "best_at_samples": best_at}
 
 
 def export_depth(model: torch.nn.Module, path: Path, hw: tuple[int, int], state: dict) -> None:
@@ -92,6 +101,6 @@ def export_depth(model: torch.nn.Module, path: Path, hw: tuple[int, int], state:
                 "scale": 1.0,
             },
             "model_card": "DEPTH_MODEL_CARD.md",
-            "training": {"samples": state["samples"], "best_val_abs_rel": state["best"]},
+            "training": _training_record(state, "best_val_abs_rel"),
         },
     )

@@ -51,7 +51,7 @@ from service.io import pixels
 
 WIDE_GATE_DEG = 45.0  # the search radius of ``find_vertical`` when the usual gate finds nothing
 SURE_PROBABILITY = 0.9  # AxisUp's choice below this probability is flagged (flipped_suspect)
-AXIS_VIEWS = AxisViews()  # AxisUp's test-time views (``AxisClassifier.decide``)
+AXIS_VIEWS = AxisViews(8, 2, 0.98)  # two views, all 8 unless they are sure (bench.tune_axis)
 
 
 @dataclass(frozen=True)
