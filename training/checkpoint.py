@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -53,10 +54,18 @@ class Checkpoints:
             "args": args,
         }
         if improved:
-            torch.save(checkpoint, self.best)
-        torch.save(checkpoint, self.last)
+            _save_whole(checkpoint, self.best)
+        _save_whole(checkpoint, self.last)
 
     def load_best(self, model: torch.nn.Module) -> None:
         model.load_state_dict(
             torch.load(self.best, map_location="cpu", weights_only=False)["model"]
         )
+
+
+def _save_whole(checkpoint: dict, path: Path) -> None:
+    """Write ``path`` through a temporary file and a rename, so that a run killed while
+    saving leaves the previous checkpoint whole."""
+    partial = path.with_name(path.name + ".partial")
+    torch.save(checkpoint, partial)
+    os.replace(partial, path)
