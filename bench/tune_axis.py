@@ -17,35 +17,14 @@ import time
 
 import numpy as np
 
-from service.evaluation import conditions, datasets, poses
 from service.geometry import sphere
 from service.inference.axis import DEFAULT_AXIS_MODEL, AxisViews
 from service.inference.manifest import DEFAULT_MODELS_DIR
 from service.pipeline.engine import Engine, ModelNames
 from service.pipeline.upright import estimate_upright
-from service.synthetic import generate
-from training.upright_data import random_condition
+from training.upright_data import SelectionSamples
 
 SCENES = 8_000_000
-
-
-def samples(args: argparse.Namespace) -> list[tuple[np.ndarray, np.ndarray, str]]:
-    """(tilted panorama, truth, condition) for every pose, built once."""
-    train, _ = datasets.split_real(datasets.real_panoramas(*args.data))
-    _, select = datasets.selection_fold(train)
-    lattice = poses.dealt_poses(args.poses, len(select), args.seed)
-    rng = np.random.default_rng(args.seed)
-    out = []
-    for i, panorama in enumerate(select):
-        upright = poses.load_rgb_panorama(panorama.path)
-        for v in lattice[i]:
-            condition = random_condition(rng, args.condition_share)
-            out.append((conditions.captured(upright, v, condition, rng), v, condition))
-    vectors = sphere.fibonacci_upright_vectors(max(args.synthetic, 1))
-    for k in range(args.synthetic):
-        scene = generate(SCENES + k, height=512, kind="indoor" if k % 2 else "outdoor").rgb
-        out.append((poses.tilt(scene, vectors[k]), vectors[k], "synthetic"))
-    return out
 
 
 def main() -> None:
@@ -68,7 +47,11 @@ def main() -> None:
     args = parser.parse_args()
     engine = Engine.load(args.models, ModelNames(axis=args.axis_model), with_depth=False)
     model = engine.upright["vectorup"]
-    data = samples(args)
+    data = list(
+        SelectionSamples.from_data(
+            args.data, args.poses, args.condition_share, args.synthetic, SCENES, args.seed
+        )
+    )
     print(f"{len(data)} samples (selection fold and {args.synthetic} synthetic scenes)")
     for views in args.views:
         errors, probabilities, flags, times = [], [], [], []

@@ -18,33 +18,13 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from service.evaluation import conditions, datasets, poses
 from service.geometry import sphere
 from service.inference.calibration import DEFAULT_CALIBRATION, KINDS, isotonic
 from service.inference.manifest import DEFAULT_MODELS_DIR
 from service.pipeline.engine import Engine
-from service.synthetic import generate
-from training.upright_data import random_condition
+from training.upright_data import SelectionSamples
 
 CALIBRATION_SCENES = 7_000_000  # first synthetic seed (training 1e6, quantize 6e6, eval-depth 4e6)
-
-
-def samples(args: argparse.Namespace):
-    """(tilted panorama, true up vector) pairs: the selection fold, then synthetic scenes."""
-    train, _ = datasets.split_real(datasets.real_panoramas(*args.data))
-    _, select = datasets.selection_fold(train)
-    lattice = poses.dealt_poses(args.poses, len(select), args.seed)
-    rng = np.random.default_rng(args.seed)
-    for i, panorama in enumerate(select):
-        upright = poses.load_rgb_panorama(panorama.path)
-        for v in lattice[i]:
-            condition = random_condition(rng, args.condition_share)
-            yield conditions.captured(upright, v, condition, rng), v
-    synthetic = sphere.fibonacci_upright_vectors(max(args.synthetic, 1))
-    for k in range(args.synthetic):
-        kind = "indoor" if k % 2 else "outdoor"
-        scene = generate(CALIBRATION_SCENES + k, height=512, kind=kind).rgb
-        yield poses.tilt(scene, synthetic[k]), synthetic[k]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,12 +33,10 @@ def run(args: argparse.Namespace) -> int:
     engine = Engine.load(models, with_depth=False)
     engine.calibration = None  # the raw scores are what is being calibrated
     records = {kind: [] for kind in KINDS}
-    total = (
-        len(datasets.selection_fold(datasets.split_real(datasets.real_panoramas(*args.data))[0])[1])
-        * args.poses
-        + args.synthetic
+    samples = SelectionSamples.from_data(
+        args.data, args.poses, args.condition_share, args.synthetic, CALIBRATION_SCENES, args.seed
     )
-    for image, v in tqdm(samples(args), total=total, desc="calibration"):
+    for image, v, _ in tqdm(samples, desc="calibration"):
         result = engine.estimate_upright(image)
         kind = "refined" if result.refinement and result.refinement.refined else "line_free"
         error = sphere.angular_error_deg(result.vector, v)

@@ -28,8 +28,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from service.evaluation import conditions, poses
+from service.evaluation import conditions, datasets, poses
 from service.evaluation.datasets import RealPanorama
+from service.geometry import sphere
 from service.io import pixels
 from service.synthetic import generate
 
@@ -167,6 +168,54 @@ def random_condition(rng: np.random.Generator, share: float) -> str:
     if rng.random() >= share:
         return "none"
     return str(rng.choice(conditions.CONDITIONS[1:]))
+
+
+@dataclass(frozen=True)
+class SelectionSamples:
+    """Tilted poses of the training split's selection fold (``datasets.selection_fold``), a
+    share ``condition_share`` under a random capture condition, then ``synthetic`` scenes from
+    seed ``first_scene`` (indoor and outdoor in turn) that no model saw: what parameters and
+    the confidence calibration are chosen on, never the validation split. Iterating yields
+    (tilted RGB panorama, true up vector, condition name or ``synthetic``)."""
+
+    panoramas: list[RealPanorama]
+    poses: int
+    condition_share: float
+    synthetic: int
+    first_scene: int
+    seed: int
+
+    @classmethod
+    def from_data(
+        cls,
+        data_dirs: list[str],
+        poses_per_panorama: int,
+        condition_share: float,
+        synthetic: int,
+        first_scene: int,
+        seed: int,
+    ) -> SelectionSamples:
+        """The selection fold of the panorama folders ``data_dirs`` (each with SOURCES.tsv)."""
+        train, _ = datasets.split_real(datasets.real_panoramas(*data_dirs))
+        _, select = datasets.selection_fold(train)
+        return cls(select, poses_per_panorama, condition_share, synthetic, first_scene, seed)
+
+    def __len__(self) -> int:
+        return len(self.panoramas) * self.poses + self.synthetic
+
+    def __iter__(self) -> Iterator[tuple[np.ndarray, np.ndarray, str]]:
+        lattice = poses.dealt_poses(self.poses, len(self.panoramas), self.seed)
+        rng = np.random.default_rng(self.seed)
+        for i, panorama in enumerate(self.panoramas):
+            upright = poses.load_rgb_panorama(panorama.path)
+            for v in lattice[i]:
+                condition = random_condition(rng, self.condition_share)
+                yield conditions.captured(upright, v, condition, rng), v, condition
+        vectors = sphere.fibonacci_upright_vectors(max(self.synthetic, 1))
+        for k in range(self.synthetic):
+            kind = "indoor" if k % 2 else "outdoor"
+            scene = generate(self.first_scene + k, height=512, kind=kind).rgb
+            yield poses.tilt(scene, vectors[k]), vectors[k], "synthetic"
 
 
 def tilted_batches(
