@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -24,17 +26,15 @@ def test_a_save_killed_halfway_leaves_the_last_checkpoint_whole(tmp_path, monkey
     checkpoints.save(model, optimizer, scheduler, rng, {"samples": 2000}, {}, improved=True)
     saved = model.weight.detach().clone()
 
-    real_save = torch.save
+    real_write = Path.write_bytes
 
-    def killed_while_writing(obj, path):
-        real_save(obj, path)
-        with open(path, "r+b") as f:  # the process dies with half the file written
-            f.truncate(f.seek(0, 2) // 2)
+    def killed_while_writing(path: Path, data: bytes) -> int:
+        real_write(path, data[: len(data) // 2])  # the process dies with half the file written
         raise KeyboardInterrupt
 
     with torch.no_grad():
         model.weight.add_(1.0)
-    monkeypatch.setattr(torch, "save", killed_while_writing)
+    monkeypatch.setattr(Path, "write_bytes", killed_while_writing)
     with pytest.raises(KeyboardInterrupt):
         checkpoints.save(model, optimizer, scheduler, rng, {"samples": 4000}, {}, improved=True)
     monkeypatch.undo()

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-import os
+import io
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+
+from service.io.files import write_whole
 
 
 class Checkpoints:
@@ -64,8 +66,8 @@ class Checkpoints:
 
 
 def _save_whole(checkpoint: dict, path: Path) -> None:
-    """Write ``path`` through a temporary file and a rename, so that a run killed while
-    saving leaves the previous checkpoint whole."""
-    partial = path.with_name(path.name + ".partial")
-    torch.save(checkpoint, partial)
-    os.replace(partial, path)
+    """Write ``path`` whole (``service.io.files``): a run killed while saving keeps the
+    previous checkpoint."""
+    buffer = io.BytesIO()
+    torch.save(checkpoint, buffer)
+    write_whole(path, buffer.getvalue())

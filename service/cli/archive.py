@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
 import time
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass
@@ -32,14 +31,15 @@ from pathlib import Path
 from service import __version__
 from service.api.responses import pipeline_response
 from service.api.settings import Settings
+from service.cli.batch import input_files
 from service.errors import InputError
 from service.inference.manifest import load_manifest
 from service.io import codecs
 from service.io.decode import decode_panorama
+from service.io.files import write_whole
 from service.pipeline.depth import DEFAULT_THRESHOLD_DEG
 from service.pipeline.engine import UPRIGHT_CHOICES, Engine, PipelineOptions, UprightOptions
 
-IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
 RAY_HINT = "the Ray engine needs the ray extra: pip install -e '.[ray]'"
 TABLE_HINT = "the results table needs pyarrow: pip install -e '.[ray]'"
 
@@ -60,7 +60,7 @@ def inputs(src: str) -> list[str]:
     turned into paths; blank lines and ``#`` comments skipped)."""
     source = Path(src)
     if source.is_dir():
-        return [str(p) for p in sorted(source.iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES]
+        return [str(p) for p in input_files([src])]
     if source.is_file():
         lines = [line.strip() for line in source.read_text().splitlines()]
         return [line.removeprefix("file://") for line in lines if line and not line.startswith("#")]
@@ -88,13 +88,6 @@ def model_versions(settings: Settings) -> dict[str, dict]:
     return out
 
 
-def _write(path: Path, data: bytes) -> None:
-    """Write atomically: a temporary name, then a rename."""
-    partial = path.with_name(path.name + ".partial")
-    partial.write_bytes(data)
-    os.replace(partial, path)
-
-
 def process_one(engine: Engine, settings: Settings, job: Job, path: str, name: str) -> dict:
     """Run the pipeline on one input and write its outputs; returns its results row (an
     ``error.json`` and an error row for an input that fails)."""
@@ -113,16 +106,16 @@ def process_one(engine: Engine, settings: Settings, job: Job, path: str, name: s
         exr = codecs.encode_depth_exr(result.depth, settings.exr_mantissa_bits)
         body = pipeline_response(decoded, result, job.threshold_deg, decode_ms, "jpeg", None, None)
         answer = body.model_dump()
-        _write(dst / f"{name}.aligned.jpg", aligned)
-        _write(dst / f"{name}.depth.exr", exr)
-        _write(dst / f"{name}.json", json.dumps(answer, indent=2).encode())
+        write_whole(dst / f"{name}.aligned.jpg", aligned)
+        write_whole(dst / f"{name}.depth.exr", exr)
+        write_whole(dst / f"{name}.json", json.dumps(answer, indent=2).encode())
         (dst / f"{name}.error.json").unlink(missing_ok=True)
         return table_row(path, name, answer, None, time.perf_counter() - started)
     except (InputError, OSError) as exc:
         error = {"code": getattr(exc, "code", "unreadable_file"), "message": str(exc)}
     except Exception as exc:  # one bad input must not stop an archive
         error = {"code": "internal_error", "message": f"{type(exc).__name__}: {exc}"}
-    _write(dst / f"{name}.error.json", json.dumps(error).encode())
+    write_whole(dst / f"{name}.error.json", json.dumps(error).encode())
     return table_row(path, name, None, error, time.perf_counter() - started)
 
 
@@ -244,7 +237,7 @@ def run(args: argparse.Namespace) -> int:
     previous = dst / "manifest.json"
     same_models = previous.is_file() and json.loads(previous.read_text())["models"] == versions
     todo = [(p, n) for p, n in names.items() if not (same_models and (dst / f"{n}.json").is_file())]
-    _write(previous, json.dumps(manifest, indent=2).encode())
+    write_whole(previous, json.dumps(manifest, indent=2).encode())
     print(f"{len(paths)} inputs, {len(paths) - len(todo)} done before, {len(todo)} to do")
     runner = (
         run_ray(job, todo, args.address, args.workers)

@@ -1,4 +1,5 @@
-"""Bytes and pixels: image and depth codecs, upload headers and decoding, pixel formats.
+"""Bytes and pixels: image and depth codecs, upload headers and decoding, pixel formats, files
+written whole.
 
 Knows nothing of the sphere or the models. May import only ``service.errors``.
 """
