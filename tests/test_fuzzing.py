@@ -60,6 +60,7 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(tmp_path):
             capture_output=True,
             text=True,
             timeout=900,
+            cwd=tmp_path,  # schemathesis keeps its cache in the working folder
         )
     summary = json.loads(report.read_text())
     assert summary["test_cases"]["generated"] >= 1000, summary["test_cases"]
