@@ -31,27 +31,17 @@ def tilted_scenes(count: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-def test_shipped_int8_model_gives_the_same_answers_on_every_x86_cpu():
-    """Its int8 weights use 7 bits (``reduce_range``): a pair of uint8 x int8 products then sums
-    to at most 2 * 255 * 64 = 32640, so the int16 sums of AVX2 / AVX-512 without VNNI cannot
-    saturate and the fused int8 kernels compute the exact integer result on every x86 CPU. So
-    they agree, within rounding, with the graph's float QDQ semantics (graph optimisations off:
-    no int8 kernels, the same on every CPU). Measured on 12 scenes: median 0.31, max 1.52 deg;
-    the previous 8-bit copy, on an AVX2 CPU without VNNI: median 1.29, max 5.67 deg."""
-    path = DEFAULT_MODELS_DIR / "upright-int8.onnx"
-    weights = [
-        numpy_helper.to_array(t)
-        for t in onnx.load(str(path)).graph.initializer
-        if t.data_type == onnx.TensorProto.INT8
-    ]
-    assert weights and max(int(np.abs(w.astype(np.int16)).max()) for w in weights) <= 64
-    spec = load_manifest(DEFAULT_MODELS_DIR / "upright-int8.json").input
+def fused_vs_qdq_deg(scenes: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """Per scene, the angle between the shipped int8 model's answers with ONNX Runtime's fused
+    int8 kernels (optimisations on) and with the graph's float QDQ semantics (off)."""
+    manifest = load_manifest(DEFAULT_MODELS_DIR / "upright-int8.json")
+    spec = manifest.input
     batch = np.concatenate(
         [
             preprocess.normalise(
                 pixels.resize_image(image, (spec.height, spec.width)), spec.mean, spec.std
             )
-            for image, _ in tilted_scenes(12, 4_100_000)
+            for image, _ in scenes
         ]
     )
     answers = []
@@ -61,9 +51,43 @@ def test_shipped_int8_model_gives_the_same_answers_on_every_x86_cpu():
     ):
         options = ort.SessionOptions()
         options.graph_optimization_level = level
-        session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        session = ort.InferenceSession(
+            str(manifest.path), options, providers=["CPUExecutionProvider"]
+        )
         answers.append(session.run(None, {spec.name: batch})[0])
-    gaps = np.asarray(sphere.angular_error_deg(*answers))
+    return np.asarray(sphere.angular_error_deg(*answers))
+
+
+def float_vs_int8(scenes: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """Per scene, the angle between the float and the int8 model's estimates, and (N, 2) their
+    errors against the truth (float, int8)."""
+    float_model = UprightEstimator.from_models_dir(DEFAULT_MODELS_DIR, "upright", 1)
+    int8_model = UprightEstimator.from_models_dir(DEFAULT_MODELS_DIR, "upright-int8", 1)
+    gaps, errors = [], []
+    for image, v in scenes:
+        a = float_model.estimate(image).vector
+        b = int8_model.estimate(image).vector
+        gaps.append(sphere.angular_error_deg(a, b))
+        errors.append((sphere.angular_error_deg(a, v), sphere.angular_error_deg(b, v)))
+    return np.array(gaps), np.array(errors)
+
+
+def test_shipped_int8_model_gives_the_same_answers_on_every_x86_cpu():
+    """Its int8 weights use 7 bits (``reduce_range``): a pair of uint8 x int8 products then sums
+    to at most 2 * 255 * 64 = 32640, so the int16 sums of AVX2 / AVX-512 without VNNI cannot
+    saturate and the fused int8 kernels compute the exact integer result on every x86 CPU. So
+    they agree, within rounding, with the graph's float QDQ semantics (graph optimisations off:
+    no int8 kernels, the same on every CPU). Measured on 12 scenes (``python -m
+    bench.int8_agreement``): median 0.31, max 1.52 deg;
+    the previous 8-bit copy, on an AVX2 CPU without VNNI: median 1.29, max 5.67 deg."""
+    path = DEFAULT_MODELS_DIR / "upright-int8.onnx"
+    weights = [
+        numpy_helper.to_array(t)
+        for t in onnx.load(str(path)).graph.initializer
+        if t.data_type == onnx.TensorProto.INT8
+    ]
+    assert weights and max(int(np.abs(w.astype(np.int16)).max()) for w in weights) <= 64
+    gaps = fused_vs_qdq_deg(tilted_scenes(12, 4_100_000))
     assert np.median(gaps) < 0.6 and gaps.max() < 3.0, gaps
 
 
@@ -75,15 +99,7 @@ def test_shipped_int8_model_follows_the_float_model():
     assert manifest.name == "vectorup-int8"
     assert manifest.extra["quantization"]["from"] == "upright.onnx"
     assert manifest.input == source.input and manifest.output == source.output
-    float_model = UprightEstimator.from_models_dir(DEFAULT_MODELS_DIR, "upright", 1)
-    int8_model = UprightEstimator.from_models_dir(DEFAULT_MODELS_DIR, "upright-int8", 1)
-    gaps, errors = [], []
-    for image, v in tilted_scenes(12, 4_100_000):
-        a = float_model.estimate(image).vector
-        b = int8_model.estimate(image).vector
-        gaps.append(sphere.angular_error_deg(a, b))
-        errors.append((sphere.angular_error_deg(a, v), sphere.angular_error_deg(b, v)))
-    gaps_arr, errors_arr = np.array(gaps), np.array(errors)
+    gaps_arr, errors_arr = float_vs_int8(tilted_scenes(12, 4_100_000))
     assert np.median(gaps_arr) < 1.5 and gaps_arr.max() < 5.0, gaps_arr
     # as accurate as the float model on scenes neither saw (both well under a random 90 deg)
     assert np.median(errors_arr[:, 1]) < np.median(errors_arr[:, 0]) + 1.5, errors_arr
