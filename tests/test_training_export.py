@@ -93,3 +93,29 @@ def test_cell_vectors_sum_to_the_head_output_and_their_loss_sees_every_cell():
     one_off = aligned.clone()
     one_off[0, :, 1, 2] = torch.tensor([1.0, 0.0, 0.0])
     assert float(cell_vector_loss(one_off, up)) == pytest.approx(2.0 / 64, rel=1e-5)
+
+
+def test_depth_export_says_metric_only_within_the_scale_rule(tmp_path):
+    """The exported depth model agrees with torch, and its manifest says ``metric: true`` only
+    when the unscaled validation Abs Rel is within METRIC_SCALE_RATIO of the scaled one."""
+    from service.evaluation.depth_metrics import METRIC_SCALE_RATIO
+    from service.inference.depth import DepthEstimator
+    from training.depth_model import DepthNet
+    from training.export import export_depth
+
+    torch.manual_seed(0)
+    hw = (64, 128)
+    model = DepthNet().eval()
+    state = {"samples": 0, "best": 0.1, "history": []}
+    flags = {}
+    for name, unscaled in (("near", 0.99 * METRIC_SCALE_RATIO), ("far", 1.01 * METRIC_SCALE_RATIO)):
+        path = tmp_path / name / "depth.onnx"
+        export_depth(model, path, hw, state, {"abs_rel": 0.1, "abs_rel_unscaled": 0.1 * unscaled})
+        estimator = DepthEstimator(load_manifest(path.with_suffix(".json")))
+        flags[name] = estimator.manifest.output["metric"]
+    assert flags == {"near": True, "far": False}
+    image = np.random.default_rng(2).integers(0, 256, (*hw, 3), dtype=np.uint8)
+    with torch.no_grad():
+        expected = model(torch.from_numpy(preprocess.normalise(image[None])))[0, 0].numpy()
+    got = estimator.predict_model_size(image).depth
+    assert np.allclose(got, expected, rtol=1e-3)

@@ -1,7 +1,11 @@
 """Upright synthetic RGB-D scenes for the depth model, rendered once into a disk cache.
 
 Depth is rendered at the model's resolution directly (no downscaling of depth, which would
-mix surfaces). Training is upright only, like OmniDepth, so that the effect of tilt is real.
+mix surfaces). Training is upright up to a small tilt: ``small_tilt`` turns a share of the
+samples by at most psi (14 degrees, below which the pipeline does not rotate) about a random
+horizontal axis, image and depth by the same rotation (depth-safe), so that the model holds
+where the pipeline leaves the input as it came; larger tilts stay out of its training, so
+that their effect on it is real.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from service.geometry import resample, sphere
 from service.synthetic import generate
 
 
@@ -67,3 +72,21 @@ def depth_batches(
                 images.append(image)
                 depths.append(depth)
             yield np.stack(images), np.stack(depths)
+
+
+def small_tilt_rotation(rng: np.random.Generator, max_deg: float) -> np.ndarray:
+    """A rotation by a uniform angle in [0, ``max_deg``] degrees about a random horizontal axis."""
+    azimuth = rng.uniform(0.0, 2.0 * np.pi)
+    axis = np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
+    return sphere.axis_angle_matrix(axis, np.radians(rng.uniform(0.0, max_deg)))
+
+
+def small_tilt(
+    image: np.ndarray, depth: np.ndarray, rng: np.random.Generator, max_deg: float, share: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """With probability ``share``, image and depth turned by ``small_tilt_rotation``."""
+    if max_deg <= 0 or rng.random() >= share:
+        return image, depth
+    rotation = small_tilt_rotation(rng, max_deg)
+    image = resample.rotate(np.ascontiguousarray(image), rotation)
+    return image, resample.rotate_depth(np.ascontiguousarray(depth), rotation)

@@ -1,6 +1,8 @@
 """``upright360 train-depth``: the 360 depth model on upright synthetic scenes, resumable.
 
-Loss: scale-invariant log loss (Eigen, variance weight 0.85) + a log-depth gradient loss.
+Loss: scale-invariant log loss (Eigen, variance weight 0.85) + a log-depth gradient loss on
+synthetic scenes (a share of them turned by a small tilt, ``depth_data.small_tilt``); with
+``--real DIR ...`` also the terms of ``depth_real_terms`` on real panoramas without depth.
 Validation: Abs Rel after median scaling on held-out scenes (seeds disjoint from training).
 """
 
@@ -15,8 +17,9 @@ import torch
 from service.evaluation.depth_metrics import depth_metrics
 from service.inference import preprocess
 from training import augment
-from training.depth_data import build_depth_cache, depth_batches
+from training.depth_data import build_depth_cache, depth_batches, small_tilt
 from training.depth_model import DepthNet, gradient_loss, scale_invariant_loss
+from training.depth_real_terms import load_real, real_terms
 from training.export import export_depth
 from training.loop import run_epochs
 
@@ -58,21 +61,43 @@ def run(args: argparse.Namespace) -> int:
     optimizer = torch.optim.AdamW(trainable, lr=args.lr, weight_decay=1e-4)
     rng = np.random.default_rng(args.seed)
     stream = depth_batches(train, args.batch_size, rng)
+    real = load_real(args.real, height) if args.real else None
 
     def step() -> tuple[torch.Tensor, int]:
         images, depths = next(stream)
-        images = np.stack([augment.photometric(image, rng) for image in images])
+        pairs = [
+            small_tilt(image, depth, rng, args.tilt_max_deg, args.tilt_share)
+            for image, depth in zip(images, depths, strict=True)
+        ]
+        images = np.stack([augment.photometric(image, rng) for image, _ in pairs])
         x = torch.from_numpy(preprocess.normalise(images)).to(args.device)
-        target = torch.from_numpy(np.ascontiguousarray(depths)[:, None]).to(args.device)
+        target = torch.from_numpy(np.stack([depth for _, depth in pairs])[:, None]).to(args.device)
         log_depth = model.log_depth(x)
         loss = scale_invariant_loss(log_depth, target) + 0.5 * gradient_loss(log_depth, target)
+        if real is not None:
+            consistency, plane = real_terms(
+                model, real, rng, args.real_batch, args.tilt_max_deg, args.device
+            )
+            loss = loss + args.consistency_weight * consistency + args.plane_weight * plane
         return loss, len(images)
 
     def validate() -> dict[str, float]:
         return depth_metrics(predict(model, val.rgb, args.device), np.asarray(val.depth))
 
-    state = run_epochs(args, workdir, model, optimizer, rng, step, validate, "abs_rel")
+    state = run_epochs(
+        args,
+        workdir,
+        model,
+        optimizer,
+        rng,
+        step,
+        validate,
+        "abs_rel",
+        keep=args.export_checkpoint,
+        resume_lr=args.resume_lr,
+    )
     if args.export:
-        export_depth(model.cpu(), Path(args.export), (height, 2 * height), state)
+        state = {**state, "exported": args.export_checkpoint}
+        export_depth(model.cpu(), Path(args.export), (height, 2 * height), state, validate())
         print(f"exported {args.export}", flush=True)
     return 0

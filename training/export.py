@@ -7,6 +7,7 @@ from typing import Any
 
 import torch
 
+from service.evaluation.depth_metrics import METRIC_SCALE_RATIO
 from service.inference.manifest import write_manifest
 from service.inference.preprocess import IMAGENET_MEAN, IMAGENET_STD
 
@@ -82,8 +83,19 @@ def _training_record(state: dict, best_key: str) -> dict:
     return {"samples": state["samples"], best_key: state["best"], "best_at_samples": best_at}
 
 
-def export_depth(model: torch.nn.Module, path: Path, hw: tuple[int, int], state: dict) -> None:
-    """Export a ``DepthNet`` (output ``depth``, metres along the ray) and its manifest."""
+def export_depth(
+    model: torch.nn.Module,
+    path: Path,
+    hw: tuple[int, int],
+    state: dict,
+    val_metrics: dict[str, float],
+) -> None:
+    """Export a ``DepthNet`` (output ``depth``, metres along the ray) and its manifest.
+
+    ``val_metrics`` (``depth_metrics``) are the exported model's validation figures: ``metric``
+    is true only when its Abs Rel as it came is within ``METRIC_SCALE_RATIO`` of the
+    median-scaled one. ``state["exported"]`` says which checkpoint it is (best or last)."""
+    unscaled, scaled = val_metrics["abs_rel_unscaled"], val_metrics["abs_rel"]
     export_onnx(model, path, hw, "depth")
     write_manifest(
         path.with_suffix(".json"),
@@ -95,12 +107,17 @@ def export_depth(model: torch.nn.Module, path: Path, hw: tuple[int, int], state:
             "output": {
                 "name": "depth",
                 "kind": "depth",
-                "metric": True,
+                "metric": unscaled <= METRIC_SCALE_RATIO * scaled,
                 "unit": "metres along the ray",
                 "valid_range": [0.1, 50.0],
                 "scale": 1.0,
             },
             "model_card": "DEPTH_MODEL_CARD.md",
-            "training": _training_record(state, "best_val_abs_rel"),
+            "training": {
+                **_training_record(state, "best_val_abs_rel"),
+                "exported": state.get("exported", "best"),
+                "val_abs_rel": scaled,
+                "val_abs_rel_unscaled": unscaled,
+            },
         },
     )

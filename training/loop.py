@@ -33,11 +33,16 @@ def run_epochs(
     step: Callable[[], tuple[torch.Tensor, int]],
     validate: Callable[[], dict[str, float]],
     metric: str,
+    keep: str = "best",
+    resume_lr: float | None = None,
 ) -> dict:
     """Train until ``args.max_samples`` (or ``args.max_minutes``); returns the final state.
 
     ``step()`` returns (loss, batch size) for one batch; ``validate()`` the metrics, of which
-    ``metric`` (lower is better) selects ``best.pt`` and drives the scheduler.
+    ``metric`` (lower is better) selects ``best.pt`` and drives the scheduler. ``keep``: the
+    weights ``model`` holds at the end, ``best`` (``best.pt``) or ``last``. ``resume_lr``: on
+    resuming, every parameter group's learning rate is set to it (a manual step of the
+    schedule, e.g. for a fine-tuning phase); the scheduler goes on from there.
     """
     scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
         optimizer, factor=args.lr_factor, patience=args.lr_patience
@@ -48,6 +53,9 @@ def run_epochs(
         state = {"samples": 0, "best": float("inf"), "history": []}
     else:
         print(f"resumed from {checkpoints.last} at {state['samples']} samples", flush=True)
+        if resume_lr is not None:
+            for group in optimizer.param_groups:
+                group["lr"] = resume_lr
     started = time.monotonic()
     with (workdir / "log.jsonl").open("a") as log:
         while state["samples"] < args.max_samples:
@@ -79,5 +87,6 @@ def run_epochs(
             if args.max_minutes and (time.monotonic() - started) / 60 > args.max_minutes:
                 print("stopping: --max-minutes reached", flush=True)
                 break
-    checkpoints.load_best(model)
+    if keep == "best":
+        checkpoints.load_best(model)
     return state

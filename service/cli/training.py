@@ -86,6 +86,19 @@ def add_train_depth(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenes", type=int, default=3000, help="synthetic training scenes")
     p.add_argument("--val-scenes", type=int, default=64)
     p.add_argument("--kind", choices=["indoor", "outdoor", "mixed"], default="mixed")
+    p.add_argument(
+        "--tilt-max-deg", type=float, default=14.0, help="largest small tilt (0: upright only)"
+    )
+    p.add_argument("--tilt-share", type=float, default=0.5, help="share of tilted samples")
+    p.add_argument(
+        "--real",
+        nargs="+",
+        default=None,
+        help="real panorama folders (SOURCES.tsv) for the terms without depth (fit split only)",
+    )
+    p.add_argument("--real-batch", type=int, default=2, help="real panoramas per step")
+    p.add_argument("--consistency-weight", type=float, default=0.5)
+    p.add_argument("--plane-weight", type=float, default=0.5)
     p.add_argument("--batch-size", type=int, default=8)
     p.add_argument("--epoch-samples", type=int, default=1000, help="samples between validations")
     p.add_argument("--max-samples", type=int, default=30000)
@@ -93,11 +106,20 @@ def add_train_depth(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--lr-factor", type=float, default=0.3, help="ReduceLROnPlateau factor")
     p.add_argument("--lr-patience", type=int, default=4, help="epochs without improvement")
+    p.add_argument(
+        "--resume-lr", type=float, default=None, help="on resuming, set the learning rate to this"
+    )
     p.add_argument("--frozen-blocks", type=int, default=5)
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: all cores)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--export", default=None, help="write the best model as ONNX here at the end")
+    p.add_argument("--export", default=None, help="write the model as ONNX here at the end")
+    p.add_argument(
+        "--export-checkpoint",
+        choices=["best", "last"],
+        default="best",
+        help="export the best validation checkpoint or the last one",
+    )
     p.set_defaults(func=_run_depth)
 
 

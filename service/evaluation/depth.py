@@ -3,9 +3,11 @@
 Held-out synthetic RGB-D scenes (seeds from ``--first-seed``, disjoint from training), or
 RGB-D panoramas from ``--data DIR`` (``NAME.png|jpg`` with ``NAME.exr``, depth channel ``Y``),
 are rotated with pitch uniform in [-90, 90] and roll uniform in [-180, 180] degrees, as in the
-paper. Depth is compared after median scaling, invalid pixels masked, capped at ``--max-depth``.
-The row "true up vector" runs the pipeline with the exact vector: the cost of rotating the
-image and de-rotating the depth alone, without any upright error.
+paper. Depth is compared after median scaling (and as it came, in ``abs_rel_unscaled``),
+invalid pixels masked, capped at ``--max-depth``. The row "true up vector" runs the pipeline
+with the exact vector: the cost of rotating the image and de-rotating the depth alone, without
+any upright error. ``--images DIR ...`` measures the depth model on real upright panoramas
+without ground truth instead (``depth_real``: rotation consistency, floor/ceiling spread).
 """
 
 from __future__ import annotations
@@ -19,11 +21,12 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from service.evaluation import plots, poses
-from service.evaluation.depth_metrics import METRIC_NAMES, image_metrics
+from service.evaluation import datasets, depth_real, plots, poses
+from service.evaluation.depth_metrics import METRIC_NAMES, METRIC_SCALE_RATIO, image_metrics
 from service.evaluation.upright import PITCH_EDGES, ROLL_EDGES, cell_medians
 from service.geometry import resample, sphere
-from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
+from service.inference.depth import DepthEstimator
+from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL, load_manifest
 from service.io import codecs
 from service.pipeline.engine import Engine, ModelNames, PipelineOptions, UprightOptions
 from service.synthetic import generate
@@ -59,7 +62,7 @@ def rgbd_samples(args: argparse.Namespace) -> Iterator[tuple[str, np.ndarray, np
 def evaluate(args: argparse.Namespace) -> dict:
     """Every row of Table I for every sample, plus per-sample tilt/pitch/roll for the figures."""
     models = Path(args.models)
-    names = ModelNames(vectorup=args.upright_model)
+    names = ModelNames(vectorup=args.upright_model, depth=args.depth_model)
     engine = Engine.load(models, names, args.threads, args.threads)
     rng = np.random.default_rng(args.seed)
     per_row = {k: [] for k in range(len(ROWS))}
@@ -106,14 +109,56 @@ def table(results: dict) -> list[dict]:
 
 
 def format_table(rows: list[dict]) -> str:
-    head = f"{'framework':<34} {'orient.':<9}" + "".join(f"{m:>9}" for m in METRIC_NAMES)
+    widths = {m: max(9, len(m) + 1) for m in METRIC_NAMES}
+    head = f"{'framework':<34} {'orient.':<9}" + "".join(f"{m:>{widths[m]}}" for m in METRIC_NAMES)
     lines = [head]
     for r in rows:
         lines.append(
             f"{r['framework']:<34} {r['orientation']:<9}"
-            + "".join(f"{r[m]:>9.4f}" for m in METRIC_NAMES)
+            + "".join(f"{r[m]:>{widths[m]}.4f}" for m in METRIC_NAMES)
         )
     return "\n".join(lines)
+
+
+def metric_scale_line(rows: list[dict], manifest_metric: bool) -> str:
+    """Whether the depth model's metric scale holds: upright Abs Rel unscaled / scaled."""
+    upright = next(r for r in rows if r["orientation"] == "original")
+    ratio = upright["abs_rel_unscaled"] / upright["abs_rel"]
+    holds = ratio <= METRIC_SCALE_RATIO
+    return (
+        f"metric scale: Abs Rel unscaled / median-scaled = {ratio:.2f} (upright); metric: true "
+        f"is allowed up to {METRIC_SCALE_RATIO}: {'yes' if holds else 'no'}; the manifest says "
+        f"{str(manifest_metric).lower()}"
+    )
+
+
+def real_images(args: argparse.Namespace) -> list[datasets.RealPanorama]:
+    """The panoramas of ``--images`` in ``--split``."""
+    found = datasets.real_panoramas(*args.images)
+    train, validation = datasets.split_real(found)
+    fit, select = datasets.selection_fold(train)
+    splits = {"validation": validation, "selection": select, "fit": fit, "all": found}
+    return splits[args.split]
+
+
+def evaluate_real(args: argparse.Namespace) -> tuple[list[dict], dict[str, float]]:
+    """``depth_real`` on every panorama of ``real_images``, image ``i`` seeded ``seed + i``."""
+    estimator = DepthEstimator.from_models_dir(Path(args.models), args.depth_model, args.threads)
+    per_image = []
+    for i, panorama in enumerate(tqdm(real_images(args), desc="eval-depth --images")):
+        image = poses.load_rgb_panorama(panorama.path)
+        metrics = depth_real.evaluate_image(
+            estimator, image, panorama.kind == "indoor", args.seed + i
+        )
+        per_image.append({"file": panorama.path.name, "kind": panorama.kind, **metrics})
+    return per_image, depth_real.summarise(per_image)
+
+
+def format_real(summary: dict[str, float]) -> str:
+    names = [*depth_real.TRANSFORMS, "consistency", "floor_spread", "ceiling_spread"]
+    return "\n".join(
+        f"{name:<16} {summary[name]:.4f}  ({summary[name + '_images']} images)" for name in names
+    )
 
 
 def write_figures(out: Path, results: dict) -> None:
@@ -165,6 +210,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--data", default=None, help="folder of NAME.png + NAME.exr (default: synthetic)"
     )
+    p.add_argument(
+        "--images",
+        nargs="+",
+        default=None,
+        help="real panorama folders (SOURCES.tsv): metrics without ground truth (depth_real)",
+    )
+    p.add_argument(
+        "--split",
+        choices=["validation", "selection", "fit", "all"],
+        default="validation",
+        help="which of the --images panoramas (service/evaluation/datasets.py)",
+    )
+    p.add_argument("--depth-model", default="depth", help="depth manifest name in --models")
     p.add_argument("--scenes", type=int, default=200, help="synthetic scenes when no --data")
     p.add_argument("--first-seed", type=int, default=4_000_000)
     p.add_argument("--height", type=int, default=512)
@@ -181,9 +239,21 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    if args.images:
+        per_image, summary = evaluate_real(args)
+        print(format_real(summary))
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "depth_real.json").write_text(
+            json.dumps({"summary": summary, "images": per_image}, indent=2)
+        )
+        print(f"JSON in {out}")
+        return 0
     results = evaluate(args)
     rows = table(results)
     print(format_table(rows))
+    depth_manifest = load_manifest(Path(args.models) / f"{args.depth_model}.json")
+    print(metric_scale_line(rows, bool(depth_manifest.output.get("metric"))))
     write_figures(Path(args.out), results)
     (Path(args.out) / "depth_table.json").write_text(json.dumps(rows, indent=2))
     print(f"figures and JSON in {args.out}")

@@ -4,7 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 
-METRIC_NAMES = ("abs_rel", "sq_rel", "rms", "rms_log", "delta1", "delta2", "delta3")
+METRIC_NAMES = (
+    "abs_rel",
+    "sq_rel",
+    "rms",
+    "rms_log",
+    "delta1",
+    "delta2",
+    "delta3",
+    "abs_rel_unscaled",
+)
+# A depth manifest may say ``metric: true`` only when Abs Rel as predicted is within this factor
+# of the median-scaled Abs Rel.
+METRIC_SCALE_RATIO = 1.5
 
 
 def image_metrics(
@@ -22,6 +34,8 @@ def image_metrics(
         raise ValueError("no valid ground-truth pixels to compare")
     p = pred[valid].astype(np.float64)
     g = gt[valid].astype(np.float64)
+    raw = p if max_depth is None else np.minimum(p, max_depth)
+    abs_rel_unscaled = float(np.mean(np.abs(raw - g) / g))
     if median_scaling:
         p *= np.median(g) / np.median(p)
     if max_depth is not None:
@@ -35,6 +49,7 @@ def image_metrics(
         "delta1": float(np.mean(ratio < 1.25)),
         "delta2": float(np.mean(ratio < 1.25**2)),
         "delta3": float(np.mean(ratio < 1.25**3)),
+        "abs_rel_unscaled": abs_rel_unscaled,
     }
 
 

@@ -7,16 +7,24 @@ import numpy as np
 from service.geometry import sphere
 
 
-def encode_ply(depth: np.ndarray, rgb: np.ndarray, frame: np.ndarray, step: int = 1) -> bytes:
-    """PLY bytes of the points depth * direction of every ``step``-th pixel with depth > 0,
-    turned by the rotation ``frame`` (p -> frame @ p), coloured by ``rgb`` (H, W, 3) uint8."""
+def coloured_points(
+    depth: np.ndarray, rgb: np.ndarray, frame: np.ndarray, step: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points (N, 3) metres = depth * direction of every ``step``-th pixel with depth > 0,
+    turned by the rotation ``frame`` (p -> frame @ p), and their colours (N, 3) from ``rgb``
+    (H, W, 3) uint8."""
     directions = sphere.equirect_directions(*depth.shape)[::step, ::step] @ frame.T
     d = depth[::step, ::step]
-    colours = rgb[::step, ::step]
     valid = d > 0
-    record = np.empty(int(valid.sum()), dtype=[("p", "<f4", 3), ("c", "u1", 3)])
-    record["p"] = directions[valid] * d[valid][:, None]
-    record["c"] = colours[valid]
+    return directions[valid] * d[valid][:, None], rgb[::step, ::step][valid]
+
+
+def encode_ply(depth: np.ndarray, rgb: np.ndarray, frame: np.ndarray, step: int = 1) -> bytes:
+    """PLY bytes of ``coloured_points`` (float32 x y z, uchar red green blue)."""
+    points, colours = coloured_points(depth, rgb, frame, step)
+    record = np.empty(len(points), dtype=[("p", "<f4", 3), ("c", "u1", 3)])
+    record["p"] = points
+    record["c"] = colours
     header = (
         "ply\nformat binary_little_endian 1.0\n"
         f"element vertex {len(record)}\n"

@@ -1,0 +1,100 @@
+"""Depth metrics without ground truth (``eval-depth --images``) and the training terms behind
+them: each checked on depth maps whose answer is known (a synthetic room's exact depth)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from service.evaluation import depth_real
+from service.geometry import resample, sphere
+from service.io import codecs
+from service.synthetic import generate
+
+
+@pytest.fixture(scope="module")
+def room():
+    return generate(4_000_017, height=128, kind="indoor")
+
+
+def test_log_difference_error_is_scale_free_and_sees_a_change(room):
+    depth = room.depth
+    assert depth_real.log_difference_error(depth, depth) == 0.0
+    assert depth_real.log_difference_error(depth, 2.5 * depth) == pytest.approx(0.0, abs=1e-6)
+    bumped = depth.copy()
+    bumped[: depth.shape[0] // 2] *= 1.2  # the upper half 20% further
+    assert depth_real.log_difference_error(depth, bumped) > 0.05
+
+
+def test_exact_depth_is_consistent_under_every_transform(room):
+    """The metric's geometry: exact depth turned by each transform and turned back."""
+    rotations = depth_real.transform_rotations(np.random.default_rng(3))
+    assert set(rotations) == set(depth_real.TRANSFORMS)
+    for name, rotation in rotations.items():
+        if rotation is None:
+            back = room.depth[:, ::-1][:, ::-1]
+        else:
+            back = resample.rotate_depth(resample.rotate_depth(room.depth, rotation), rotation.T)
+        assert depth_real.log_difference_error(room.depth, back) < 0.01, name
+
+
+def test_flat_floor_and_ceiling_have_no_spread_and_a_sphere_has(room):
+    floor = depth_real.plane_spread(room.depth, depth_real.FLOOR_LAT_DEG)
+    ceiling = depth_real.plane_spread(room.depth, depth_real.CEILING_LAT_DEG)
+    assert floor < 1e-3 and ceiling < 1e-3
+    sphere_depth = np.full_like(room.depth, 3.0)  # a round room: no plane at all
+    assert depth_real.plane_spread(sphere_depth, depth_real.FLOOR_LAT_DEG) > 0.03
+
+
+def test_summary_counts_only_images_that_have_a_metric():
+    per_image = [
+        {**dict.fromkeys(depth_real.TRANSFORMS, 0.1), "consistency": 0.1, "floor_spread": 0.02},
+        {**dict.fromkeys(depth_real.TRANSFORMS, 0.3), "consistency": 0.3},
+    ]
+    summary = depth_real.summarise(per_image)
+    assert summary["consistency"] == pytest.approx(0.2) and summary["consistency_images"] == 2
+    assert summary["floor_spread"] == pytest.approx(0.02) and summary["floor_spread_images"] == 1
+    assert np.isnan(summary["ceiling_spread"]) and summary["ceiling_spread_images"] == 0
+
+
+def test_eval_depth_images_cli_on_a_folder(tmp_path):
+    """``eval-depth --images`` with the shipped depth model on two generated panoramas."""
+    rows = []
+    for i, kind in enumerate(("indoor", "outdoor")):
+        scene = generate(4_100_000 + i, height=256, kind=kind)
+        codecs.write_image(tmp_path / f"pano{i}.png", scene.rgb)
+        rows.append({"file": f"pano{i}.png", "repo": f"test/repo{i}", "kind": kind})
+        rows[-1]["repo_license"] = "CC0"
+    with (tmp_path / "SOURCES.tsv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]), delimiter="\t")
+        writer.writeheader()
+        writer.writerows(rows)
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "service.cli.main", "eval-depth", "--images", str(tmp_path)]
+    command += ["--split", "all", "--threads", "1", "--out", str(out)]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300, check=True)
+    assert "consistency" in done.stdout and "floor_spread" in done.stdout
+    report = json.loads((out / "depth_real.json").read_text())
+    assert [r["file"] for r in report["images"]] == ["pano0.png", "pano1.png"]
+    assert report["summary"]["consistency_images"] == 2
+    assert report["summary"]["floor_spread_images"] == 1  # indoor only
+    for name in depth_real.TRANSFORMS:
+        assert 0.0 <= report["summary"][name] < 1.0
+
+
+def test_plane_loss_of_the_training_terms_is_zero_on_planes():
+    torch = pytest.importorskip("torch")
+    from training.depth_real_terms import plane_loss
+
+    lat = sphere.latitudes(128)[:, None] * np.ones((1, 256))
+    # floor 1.4 m below the camera, ceiling 1.1 m above, walls 3 m away in between
+    planes = np.where(lat < 0, 1.4, 1.1) / np.maximum(np.abs(np.sin(lat)), 1e-3)
+    planes = np.minimum(planes, 3.0 / np.cos(lat))
+    log_planes = torch.from_numpy(np.log(planes).astype(np.float32))[None, None]
+    assert float(plane_loss(log_planes)) < 1e-5
+    assert float(plane_loss(torch.full_like(log_planes, 1.0))) > 0.03

@@ -1,0 +1,105 @@
+"""Terms on real upright panoramas without depth, beside the supervised synthetic loss.
+
+- **Tilt consistency**: the model's own depth of an upright real panorama (no gradient),
+  turned by a small tilt (``depth_data.small_tilt_rotation``, depth-safe), is the target of
+  the model on the same panorama turned the same way (scale-invariant loss): what a rotation
+  does to the panorama, it must do to the depth.
+- **Planes**: in indoor panoramas, ``log(d sin|lat|)`` in the floor and ceiling bands of
+  ``service.evaluation.depth_real`` should be one constant each: the mean absolute deviation
+  from its median (robust to furniture and lamps).
+
+Only the ``fit`` part of the training split is used (``datasets.selection_fold``), so that the
+selection fold and the validation split measure these terms on panoramas they never saw.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from service.evaluation import datasets, poses
+from service.evaluation.depth_real import CEILING_LAT_DEG, FLOOR_LAT_DEG
+from service.geometry import resample, sphere
+from service.inference import preprocess
+from service.io import pixels
+from training.depth_data import small_tilt_rotation
+from training.depth_model import DepthNet, scale_invariant_loss
+
+
+@dataclass(frozen=True)
+class RealPanoramas:
+    """``rgb`` (N, H, 2H, 3) uint8 upright panoramas; ``indoor`` (N,) bool."""
+
+    rgb: np.ndarray
+    indoor: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.rgb)
+
+
+def load_real(data_dirs: list[str | Path], height: int) -> RealPanoramas:
+    """The ``fit`` panoramas of ``data_dirs`` at ``height`` x ``2 * height``."""
+    train, _ = datasets.split_real(datasets.real_panoramas(*data_dirs))
+    fit, _ = datasets.selection_fold(train)
+    rgb = [pixels.resize_image(poses.load_rgb_panorama(p.path), (height, 2 * height)) for p in fit]
+    return RealPanoramas(np.stack(rgb), np.array([p.kind == "indoor" for p in fit]))
+
+
+def _band_rows(height: int, lat_range_deg: tuple[float, float]) -> np.ndarray:
+    lat = sphere.latitudes(height)
+    return (lat >= np.radians(lat_range_deg[0])) & (lat <= np.radians(lat_range_deg[1]))
+
+
+def plane_loss(log_depth: torch.Tensor) -> torch.Tensor:
+    """Mean |log(d sin|lat|) - its median| in the floor and ceiling bands, (N, 1, H, W) input."""
+    height = log_depth.shape[2]
+    lat = sphere.latitudes(height)
+    terms = []
+    for band in (FLOOR_LAT_DEG, CEILING_LAT_DEG):
+        rows = _band_rows(height, band)
+        log_sin = torch.from_numpy(np.log(np.abs(np.sin(lat[rows]))).astype(np.float32))
+        log_h = log_depth[:, 0, torch.from_numpy(rows)] + log_sin.to(log_depth.device)[:, None]
+        flat = log_h.flatten(1)
+        median = flat.detach().median(dim=1, keepdim=True).values
+        terms.append((flat - median).abs().mean())
+    return torch.stack(terms).mean()
+
+
+def real_terms(
+    model: DepthNet,
+    real: RealPanoramas,
+    rng: np.random.Generator,
+    batch_size: int,
+    max_tilt_deg: float,
+    device: str,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(tilt consistency, plane loss) on ``batch_size`` real panoramas with a random yaw and
+    mirror; the plane loss is 0 when the batch holds no indoor panorama."""
+    index = rng.choice(len(real), batch_size, replace=False)
+    upright, tilted, targets_rotation = [], [], []
+    for i in index:
+        image = np.roll(real.rgb[i], int(rng.integers(real.rgb.shape[2])), axis=1)
+        if rng.random() < 0.5:
+            image = image[:, ::-1]
+        image = np.ascontiguousarray(image)
+        rotation = small_tilt_rotation(rng, max_tilt_deg)
+        upright.append(image)
+        tilted.append(resample.rotate(image, rotation))
+        targets_rotation.append(rotation)
+    x = torch.from_numpy(preprocess.normalise(np.stack(upright + tilted))).to(device)
+    log_depth = model.log_depth(x)
+    log_upright, log_tilted = log_depth[:batch_size], log_depth[batch_size:]
+    teacher = torch.exp(log_upright.detach())[:, 0].cpu().numpy()
+    targets = np.stack(
+        [
+            resample.rotate_depth(np.ascontiguousarray(d), r)
+            for d, r in zip(teacher, targets_rotation, strict=True)
+        ]
+    )
+    consistency = scale_invariant_loss(log_tilted, torch.from_numpy(targets)[:, None].to(device))
+    indoor = torch.from_numpy(real.indoor[index]).to(device)
+    plane = plane_loss(log_upright[indoor]) if bool(indoor.any()) else log_depth.sum() * 0.0
+    return consistency, plane
