@@ -71,6 +71,7 @@ def test_dropped_in_model_is_read_through_its_manifest(tmp_path, kind, scale):
     np.testing.assert_allclose(depth, scale / 0.15, rtol=1e-5)
     white = np.full((128, 256), 65535, np.uint16)  # grey 16-bit, normalised to 1: inv = 0.35
     np.testing.assert_allclose(estimator.predict(white).depth, scale / 0.35, rtol=1e-5)
+    assert "not metres" in estimator.unit  # its manifest says metric: false
 
 
 def test_wrong_manifests_are_refused(tmp_path):

@@ -17,6 +17,7 @@ import pytest
 from service.api.client import ApiClientError, UprightClient
 from service.api.settings import Settings
 from service.geometry import resample, sphere
+from service.inference.manifest import load_manifest
 from service.io import codecs
 from service.synthetic import generate
 from tests.conftest import MODELS, running_server
@@ -331,3 +332,13 @@ def test_depth_exr_answer_is_the_exact_depth_at_the_documented_precision(client,
     relative = np.abs(exr[valid].astype(np.float64) - exact[valid]) / exact[valid]
     assert relative.max() <= 2.0 ** -(bits + 1)
     assert np.array_equal(exr, codecs.round_mantissa(exact, bits))
+
+
+def test_depth_unit_header_follows_the_manifests_metric_flag(server_url, room):
+    """``X-Depth-Unit`` says metres only when the served depth manifest says ``metric``."""
+    metric = load_manifest(MODELS / "depth.json").output["metric"]
+    files = {"image": ("room.jpg", codecs.encode_image(room, ".jpg"), "image/jpeg")}
+    response = httpx.post(f"{server_url}/depth", files=files, timeout=60)
+    assert response.status_code == 200
+    unit = response.headers["X-Depth-Unit"]
+    assert unit.startswith("metres") if metric else "not metres" in unit

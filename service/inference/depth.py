@@ -54,6 +54,13 @@ class DepthEstimator:
         self.metric = bool(manifest.output.get("metric", False))
         self.session = create_session(manifest, threads)
 
+    @property
+    def unit(self) -> str:
+        """What a depth value means: metres when the manifest says ``metric``, else relative."""
+        if self.metric:
+            return "metres along the ray; 0 = invalid"
+        return "relative distance along the ray (scale unknown, not metres); 0 = invalid"
+
     @classmethod
     def from_models_dir(
         cls, models_dir: str | Path = DEFAULT_MODELS_DIR, name: str = "depth", threads: int = 0

@@ -196,6 +196,11 @@ class Engine:
             out["depth"] = self.depth.manifest.to_json()
         return out
 
+    @property
+    def depth_unit(self) -> str:
+        """The depth model's unit (``DepthEstimator.unit``)."""
+        return self._depth_model().unit
+
     def close(self) -> None:
         """End the engine's threads (waits for work in progress)."""
         self._line_pool.shutdown(wait=True)

@@ -35,7 +35,8 @@ async def depth(
         description="exr (float32 m, channel Y), png16 (mm) or npy",
     ),
 ) -> Response:
-    """Depth of the panorama as given (no alignment), metres along the ray, input size."""
+    """Depth of the panorama as given (no alignment), along the ray, input size; the header
+    ``X-Depth-Unit`` says whether it is metres (the model's manifest says ``metric``)."""
     data = await read_upload(request, resources.settings.max_upload_bytes)
 
     def work() -> Response:
@@ -43,7 +44,7 @@ async def depth(
         prediction = resources.engine.estimate_depth(decoded.image)
         resources.metrics.record_inference("depth", prediction.inference_ms / 1000)
         body = encode_depth(prediction.depth, depth_format, resources.settings.exr_mantissa_bits)
-        headers = {"X-Depth-Unit": "metres along the ray; 0 = invalid"}
+        headers = {"X-Depth-Unit": resources.engine.depth_unit}
         if decoded.notes:
             headers["X-Input-Notes"] = "; ".join(decoded.notes)
         return Response(body, media_type=DEPTH_MEDIA_TYPES[depth_format], headers=headers)
