@@ -11,7 +11,7 @@ import onnx
 import pytest
 from onnx import TensorProto, helper
 
-from service.evaluation.depth_metrics import image_metrics
+from service.evaluation.depth_metrics import global_scale, image_metrics
 from service.geometry import resample, sphere
 from service.inference.depth import DepthEstimator, DepthPrediction
 from service.inference.manifest import load_manifest
@@ -161,3 +161,7 @@ def test_metrics_by_hand():
     assert m["abs_rel"] == pytest.approx(1.0)
     assert m["rms_log"] == pytest.approx(math.log(2.0))
     assert m["delta3"] == 0.0
+    assert m["abs_rel_unscaled"] == pytest.approx(1.0)
+    # one image 2x too far, one 4x: the factor that best puts both in metres is 1/sqrt(8)
+    preds = np.stack([pred, 2 * pred])
+    assert global_scale(preds, np.stack([gt, gt])) == pytest.approx(1 / math.sqrt(8))

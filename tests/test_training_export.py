@@ -96,8 +96,9 @@ def test_cell_vectors_sum_to_the_head_output_and_their_loss_sees_every_cell():
 
 
 def test_depth_export_says_metric_only_within_the_scale_rule(tmp_path):
-    """The exported depth model agrees with torch, and its manifest says ``metric: true`` only
-    when the unscaled validation Abs Rel is within METRIC_SCALE_RATIO of the scaled one."""
+    """The exported depth model agrees with torch times the manifest's scale, and its manifest
+    says ``metric: true`` only when the unscaled validation Abs Rel is within
+    METRIC_SCALE_RATIO of the scaled one."""
     from service.evaluation.depth_metrics import METRIC_SCALE_RATIO
     from service.inference.depth import DepthEstimator
     from training.depth_model import DepthNet
@@ -110,12 +111,13 @@ def test_depth_export_says_metric_only_within_the_scale_rule(tmp_path):
     flags = {}
     for name, unscaled in (("near", 0.99 * METRIC_SCALE_RATIO), ("far", 1.01 * METRIC_SCALE_RATIO)):
         path = tmp_path / name / "depth.onnx"
-        export_depth(model, path, hw, state, {"abs_rel": 0.1, "abs_rel_unscaled": 0.1 * unscaled})
+        metrics = {"abs_rel": 0.1, "abs_rel_unscaled": 0.1 * unscaled}
+        export_depth(model, path, hw, state, metrics, scale=2.0)
         estimator = DepthEstimator(load_manifest(path.with_suffix(".json")))
         flags[name] = estimator.manifest.output["metric"]
     assert flags == {"near": True, "far": False}
     image = np.random.default_rng(2).integers(0, 256, (*hw, 3), dtype=np.uint8)
     with torch.no_grad():
         expected = model(torch.from_numpy(preprocess.normalise(image[None])))[0, 0].numpy()
-    got = estimator.predict_model_size(image).depth
-    assert np.allclose(got, expected, rtol=1e-3)
+    got = estimator.predict_model_size(image).depth  # the manifest's scale applied
+    assert np.allclose(got, 2.0 * expected, rtol=1e-3)

@@ -4,6 +4,8 @@ Loss: scale-invariant log loss (Eigen, variance weight 0.85) + a log-depth gradi
 synthetic scenes (a share of them turned by a small tilt, ``depth_data.small_tilt``); with
 ``--real DIR ...`` also the terms of ``depth_real_terms`` on real panoramas without depth.
 Validation: Abs Rel after median scaling on held-out scenes (seeds disjoint from training).
+The export calibrates the manifest's ``scale`` on those scenes (``global_scale``) and judges
+``metric`` with it.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from service.evaluation.depth_metrics import depth_metrics
+from service.evaluation.depth_metrics import depth_metrics, global_scale
 from service.inference import preprocess
 from training import augment
 from training.depth_data import build_depth_cache, depth_batches, small_tilt
@@ -98,6 +100,9 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.export:
         state = {**state, "exported": args.export_checkpoint}
-        export_depth(model.cpu(), Path(args.export), (height, 2 * height), state, validate())
+        preds, gts = predict(model, val.rgb, args.device), np.asarray(val.depth)
+        scale = global_scale(preds, gts)
+        metrics = depth_metrics(scale * preds, gts)
+        export_depth(model.cpu(), Path(args.export), (height, 2 * height), state, metrics, scale)
         print(f"exported {args.export}", flush=True)
     return 0

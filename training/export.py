@@ -89,11 +89,13 @@ def export_depth(
     hw: tuple[int, int],
     state: dict,
     val_metrics: dict[str, float],
+    scale: float = 1.0,
 ) -> None:
     """Export a ``DepthNet`` (output ``depth``, metres along the ray) and its manifest.
 
-    ``val_metrics`` (``depth_metrics``) are the exported model's validation figures: ``metric``
-    is true only when its Abs Rel as it came is within ``METRIC_SCALE_RATIO`` of the
+    ``scale``: the manifest's factor from the network's output to metres. ``val_metrics``
+    (``depth_metrics``, with ``scale`` applied) are the exported model's validation figures:
+    ``metric`` is true only when its Abs Rel as it came is within ``METRIC_SCALE_RATIO`` of the
     median-scaled one. ``state["exported"]`` says which checkpoint it is (best or last)."""
     unscaled, scaled = val_metrics["abs_rel_unscaled"], val_metrics["abs_rel"]
     export_onnx(model, path, hw, "depth")
@@ -110,7 +112,7 @@ def export_depth(
                 "metric": unscaled <= METRIC_SCALE_RATIO * scaled,
                 "unit": "metres along the ray",
                 "valid_range": [0.1, 50.0],
-                "scale": 1.0,
+                "scale": scale,
             },
             "model_card": "DEPTH_MODEL_CARD.md",
             "training": {

@@ -61,3 +61,13 @@ def depth_metrics(
         image_metrics(p, g, max_depth, median_scaling) for p, g in zip(preds, gts, strict=True)
     ]
     return {name: float(np.mean([m[name] for m in per_image])) for name in METRIC_NAMES}
+
+
+def global_scale(preds: np.ndarray, gts: np.ndarray) -> float:
+    """The one factor that best puts predictions (N, H, W) in metres: the geometric mean over
+    images of each image's median-scaling factor median(gt) / median(pred), valid pixels."""
+    logs = []
+    for pred, gt in zip(preds, gts, strict=True):
+        valid = (gt > 0) & (pred > 0)
+        logs.append(np.log(np.median(gt[valid]) / np.median(pred[valid])))
+    return float(np.exp(np.mean(logs)))
