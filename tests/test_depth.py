@@ -96,6 +96,8 @@ class OracleDepth:
     rotated by the rotation the pipeline applied), at a model size of 128 x 256.
     """
 
+    metric = True  # exact metres
+
     def __init__(self, depth_upright: np.ndarray) -> None:
         self.depth_upright = depth_upright
         self.view_rotation = np.eye(3)

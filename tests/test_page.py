@@ -93,6 +93,8 @@ def test_a_dropped_panorama_shows_the_api_answer_and_its_views(browser_and_url, 
     assert f"{api['tilt_deg']:.2f}°" in facts and f"{api['confidence']:.3f}" in facts
     assert drawn(page, "#sphere") > 5.0  # the 360 viewer shows the panorama
     assert drawn(page, "#depth") > 5.0 and drawn(page, "#horizon") > 0.5
+    unit = " m" if api["depth_metric"] else " (relative)"  # as the depth manifest says
+    assert page.inner_text("#depth-far").endswith(unit)
     page.click("#tab-points")
     assert drawn(page, "#points") > 2.0
     for name in ("aligned", "depth", "ply"):

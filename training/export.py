@@ -98,6 +98,8 @@ def export_depth(
     ``metric`` is true only when its Abs Rel as it came is within ``METRIC_SCALE_RATIO`` of the
     median-scaled one. ``state["exported"]`` says which checkpoint it is (best or last)."""
     unscaled, scaled = val_metrics["abs_rel_unscaled"], val_metrics["abs_rel"]
+    metric = unscaled <= METRIC_SCALE_RATIO * scaled
+    unit = "metres along the ray" if metric else "relative distance along the ray (about metres)"
     export_onnx(model, path, hw, "depth")
     write_manifest(
         path.with_suffix(".json"),
@@ -109,8 +111,8 @@ def export_depth(
             "output": {
                 "name": "depth",
                 "kind": "depth",
-                "metric": unscaled <= METRIC_SCALE_RATIO * scaled,
-                "unit": "metres along the ray",
+                "metric": metric,
+                "unit": unit,
                 "valid_range": [0.1, 50.0],
                 "scale": scale,
             },

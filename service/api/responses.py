@@ -109,6 +109,7 @@ def pipeline_response(
         threshold_deg=threshold_deg,
         aligned_image=encoded(MEDIA_TYPES[image_format], result.aligned_image.shape, aligned),
         depth=encoded(EXR_MEDIA_TYPE, result.depth.shape, depth_exr),
+        depth_metric=result.depth_metric,
     )
 
 

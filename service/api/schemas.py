@@ -79,6 +79,11 @@ class PipelineResponse(UprightResponse):
     threshold_deg: float
     aligned_image: EncodedImage
     depth: EncodedImage = Field(
-        description="float32 EXR, channel Y, metres along the ray, input size; aligned with the "
-        "input when derotated, with aligned_image otherwise"
+        description="float32 EXR, channel Y, distance along the ray (metres when depth_metric), "
+        "0 = invalid, input size; aligned with the input when derotated, with aligned_image "
+        "otherwise"
+    )
+    depth_metric: bool = Field(
+        description="whether depth values are metres (the depth model's manifest says metric); "
+        "when false they are relative: right up to one unknown scale per image"
     )

@@ -28,9 +28,10 @@ class PipelineResult:
 
     ``vector``: up vector of the input (unit); ``applied``: whether the image was rotated;
     ``aligned_image``: the gravity-aligned input (the input itself when not applied);
-    ``model_depth``: the depth model's output for it (metres, model size); ``aligned_depth``:
+    ``model_depth``: the depth model's output for it (model size); ``aligned_depth``:
     depth of the aligned image at the input's size; ``depth``: depth aligned with the input
-    (de-rotated), or the aligned depth when ``derotate`` is off.
+    (de-rotated), or the aligned depth when ``derotate`` is off; ``depth_metric``: whether the
+    depth values are metres (the depth manifest's ``metric``) or relative.
     """
 
     vector: np.ndarray
@@ -41,6 +42,7 @@ class PipelineResult:
     aligned_image: np.ndarray
     model_depth: np.ndarray
     depth: np.ndarray
+    depth_metric: bool
     timings_ms: dict[str, float] = field(default_factory=dict)
 
     @cached_property
@@ -92,5 +94,6 @@ def run_pipeline(
         aligned_image=aligned,
         model_depth=small,
         depth=depth,
+        depth_metric=depth_model.metric,
         timings_ms=timings,
     )

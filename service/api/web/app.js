@@ -75,8 +75,9 @@ function percentile(sorted, p) {
   return sorted[Math.min(sorted.length - 1, Math.floor(p * sorted.length))];
 }
 
-/** The depth EXR (float32 metres, channel Y, 0 = invalid) as a colour map with its scale. */
-function drawDepth(exrBytes) {
+/** The depth EXR (float32, channel Y, 0 = invalid) as a colour map with its scale: metres when
+ * the answer's depth_metric says so, relative distances otherwise. */
+function drawDepth(exrBytes, metric) {
   const loader = new EXRLoader().setDataType(THREE.FloatType).setOutputFormat(THREE.RedFormat);
   const exr = loader.parse(exrBytes.buffer.slice(exrBytes.byteOffset, exrBytes.byteOffset + exrBytes.byteLength));
   const { width, height, data } = exr;
@@ -103,8 +104,12 @@ function drawDepth(exrBytes) {
     scale.fillStyle = `rgb(${R},${G},${B})`;
     scale.fillRect(x, 0, 1, 12);
   }
-  $("depth-near").textContent = `${near.toFixed(2)} m`;
-  $("depth-far").textContent = `${far.toFixed(2)} m`;
+  const unit = metric ? " m" : " (relative)";
+  $("depth-near").textContent = `${near.toFixed(2)}${unit}`;
+  $("depth-far").textContent = `${far.toFixed(2)}${unit}`;
+  $("depth-caption").textContent = metric
+    ? "Depth along the ray (metres, colour map viridis)"
+    : "Depth along the ray (relative: the model's scale is not metres; colour map viridis)";
 }
 
 /** The horizon on the input: for every longitude, the latitude where d . v = 0. */
@@ -279,7 +284,7 @@ async function submit(file) {
     $("input-image").onload = () => drawHorizon(json.upright);
     $("input-image").src = original;
     $("aligned-image").src = alignedUrl;
-    drawDepth(exr.bytes);
+    drawDepth(exr.bytes, json.depth_metric);
     showFacts(json);
     state.sphere.show($("show-original").checked ? original : alignedUrl);
     $("show-original").onchange = () => state.sphere.show($("show-original").checked ? original : alignedUrl);
