@@ -39,19 +39,15 @@ def splat(uv: np.ndarray, colours: np.ndarray, order: np.ndarray) -> np.ndarray:
     return image
 
 
-def top_view(points: np.ndarray, colours: np.ndarray) -> np.ndarray:
+def top_view(p: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Orthographic view from above (x up the image, y to the left), highest point on top."""
-    keep = points[:, 2] < CEILING_CUT_M
-    p, c = points[keep], colours[keep]
     scale = 0.45 * VIEW / max(float(np.percentile(np.abs(p[:, :2]), 98)), 1e-3)
     uv = np.stack([VIEW / 2 - p[:, 1] * scale, VIEW / 2 - p[:, 0] * scale], 1)
     return splat(uv, c, np.argsort(p[:, 2]))
 
 
-def oblique_view(points: np.ndarray, colours: np.ndarray) -> np.ndarray:
+def oblique_view(p: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Perspective view (70 degrees wide) from behind and above the camera, looking at it."""
-    keep = points[:, 2] < CEILING_CUT_M
-    p, c = points[keep], colours[keep]
     reach = float(np.percentile(np.linalg.norm(p[:, :2], axis=1), 90))
     eye = np.array([-1.2 * reach, 0.0, 1.0 * reach])
     forward = -eye / np.linalg.norm(eye)
@@ -78,6 +74,8 @@ def main() -> None:
         predicted = depth.predict(rgb).depth
         rows.append(np.vstack([rgb, codecs.depth_preview(predicted)]))
         points, colours = pointcloud.coloured_points(predicted, rgb, np.eye(3), step=1)
+        below = points[:, 2] < CEILING_CUT_M  # the ceiling cut away
+        points, colours = points[below], colours[below]
         renders.append(np.vstack([top_view(points, colours), oblique_view(points, colours)]))
     codecs.write_image(DOCS / "real_depth.jpg", np.hstack(rows), quality=85)
     codecs.write_image(DOCS / "real_pointclouds.jpg", np.hstack(renders), quality=85)

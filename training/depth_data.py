@@ -77,8 +77,7 @@ def depth_batches(
 def small_tilt_rotation(rng: np.random.Generator, max_deg: float) -> np.ndarray:
     """A rotation by a uniform angle in [0, ``max_deg``] degrees about a random horizontal axis."""
     azimuth = rng.uniform(0.0, 2.0 * np.pi)
-    axis = np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
-    return sphere.axis_angle_matrix(axis, np.radians(rng.uniform(0.0, max_deg)))
+    return sphere.tilt_matrix(azimuth, np.radians(rng.uniform(0.0, max_deg)))
 
 
 def small_tilt(

@@ -21,8 +21,8 @@ import numpy as np
 import torch
 
 from service.evaluation import datasets, poses
-from service.evaluation.depth_real import CEILING_LAT_DEG, FLOOR_LAT_DEG
-from service.geometry import resample, sphere
+from service.evaluation.depth_real import CEILING_LAT_DEG, FLOOR_LAT_DEG, latitude_band
+from service.geometry import resample
 from service.inference import preprocess
 from service.io import pixels
 from training.depth_data import small_tilt_rotation
@@ -48,20 +48,13 @@ def load_real(data_dirs: list[str | Path], height: int) -> RealPanoramas:
     return RealPanoramas(np.stack(rgb), np.array([p.kind == "indoor" for p in fit]))
 
 
-def _band_rows(height: int, lat_range_deg: tuple[float, float]) -> np.ndarray:
-    lat = sphere.latitudes(height)
-    return (lat >= np.radians(lat_range_deg[0])) & (lat <= np.radians(lat_range_deg[1]))
-
-
 def plane_loss(log_depth: torch.Tensor) -> torch.Tensor:
     """Mean |log(d sin|lat|) - its median| in the floor and ceiling bands, (N, 1, H, W) input."""
-    height = log_depth.shape[2]
-    lat = sphere.latitudes(height)
     terms = []
     for band in (FLOOR_LAT_DEG, CEILING_LAT_DEG):
-        rows = _band_rows(height, band)
-        log_sin = torch.from_numpy(np.log(np.abs(np.sin(lat[rows]))).astype(np.float32))
-        log_h = log_depth[:, 0, torch.from_numpy(rows)] + log_sin.to(log_depth.device)[:, None]
+        rows, log_sin = latitude_band(log_depth.shape[2], band)
+        log_sin = torch.from_numpy(log_sin.astype(np.float32)).to(log_depth.device)
+        log_h = log_depth[:, 0, torch.from_numpy(rows)] + log_sin[:, None]
         flat = log_h.flatten(1)
         median = flat.detach().median(dim=1, keepdim=True).values
         terms.append((flat - median).abs().mean())

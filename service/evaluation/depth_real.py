@@ -33,9 +33,7 @@ def transform_rotations(rng: np.random.Generator) -> dict[str, np.ndarray | None
     yaw = sphere.yaw_matrix(rng.uniform(0.1, 2 * np.pi - 0.1))
     out: dict[str, np.ndarray | None] = {"yaw": yaw, "mirror": None}
     for name, degrees in (("tilt5", 5.0), ("tilt10", 10.0)):
-        azimuth = rng.uniform(0, 2 * np.pi)
-        axis = np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
-        out[name] = sphere.axis_angle_matrix(axis, np.radians(degrees))
+        out[name] = sphere.tilt_matrix(rng.uniform(0, 2 * np.pi), np.radians(degrees))
     return out
 
 
@@ -49,10 +47,10 @@ def log_difference_error(depth: np.ndarray, other: np.ndarray) -> float:
 
 
 def rotation_consistency(
-    estimator: DepthEstimator, image: np.ndarray, rng: np.random.Generator
+    estimator: DepthEstimator, image: np.ndarray, depth: np.ndarray, rng: np.random.Generator
 ) -> dict[str, float]:
-    """The consistency error of each transform for one upright RGB panorama."""
-    depth = estimator.predict_model_size(image).depth
+    """The consistency error of each transform for one upright RGB panorama and the
+    estimator's depth of it (model size)."""
     out_hw = depth.shape
     errors = {}
     for name, rotation in transform_rotations(rng).items():
@@ -65,16 +63,23 @@ def rotation_consistency(
     return errors
 
 
+def latitude_band(height: int, lat_range_deg: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """The rows (H,) bool of an equirectangular image inside the latitude band, and
+    ``log(sin|lat|)`` of each of them: ``log depth + log sin|lat|`` is the log distance to a
+    horizontal plane."""
+    lat = sphere.latitudes(height)
+    rows = (lat >= np.radians(lat_range_deg[0])) & (lat <= np.radians(lat_range_deg[1]))
+    return rows, np.log(np.abs(np.sin(lat[rows])))
+
+
 def plane_spread(depth: np.ndarray, lat_range_deg: tuple[float, float]) -> float:
     """Median absolute deviation of ``log(depth * sin|lat|)`` over valid pixels in the band."""
-    lat = sphere.latitudes(depth.shape[0])
-    rows = (lat >= np.radians(lat_range_deg[0])) & (lat <= np.radians(lat_range_deg[1]))
-    band = depth[rows]
-    sin_lat = np.abs(np.sin(lat[rows]))[:, None] * np.ones_like(band)
+    rows, log_sin = latitude_band(depth.shape[0], lat_range_deg)
+    band = depth[rows].astype(np.float64)
     valid = band > 0
     if valid.sum() < 100:
         return float("nan")
-    log_h = np.log(band[valid].astype(np.float64) * sin_lat[valid])
+    log_h = (np.log(np.where(valid, band, 1.0)) + log_sin[:, None])[valid]
     return float(np.median(np.abs(log_h - np.median(log_h))))
 
 
@@ -84,10 +89,10 @@ def evaluate_image(
     """Every metric of this module for one upright panorama (any 2:1 size, RGB uint8)."""
     height = estimator.input_hw[0]
     image = pixels.resize_image(image, (2 * height, 4 * height))
-    result = rotation_consistency(estimator, image, np.random.default_rng(seed))
+    depth = estimator.predict_model_size(image).depth
+    result = rotation_consistency(estimator, image, depth, np.random.default_rng(seed))
     result["consistency"] = float(np.mean([result[name] for name in TRANSFORMS]))
     if indoor:
-        depth = estimator.predict_model_size(image).depth
         result["floor_spread"] = plane_spread(depth, FLOOR_LAT_DEG)
         result["ceiling_spread"] = plane_spread(depth, CEILING_LAT_DEG)
     return result

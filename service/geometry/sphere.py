@@ -100,6 +100,13 @@ def yaw_matrix(angle_rad: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def tilt_matrix(azimuth_rad: float, angle_rad: float) -> np.ndarray:
+    """Rotation by ``angle_rad`` about the horizontal axis at azimuth ``azimuth_rad`` (from +x
+    towards +y): a tilt of the up vector by that angle."""
+    axis = np.array([math.cos(azimuth_rad), math.sin(azimuth_rad), 0.0])
+    return axis_angle_matrix(axis, angle_rad)
+
+
 def align_rotation(v: np.ndarray | list[float] | tuple[float, ...]) -> np.ndarray:
     """Q(v): the rotation of smallest angle with ``Q(v) @ v = (0, 0, 1)``, shape (3, 3).
 
