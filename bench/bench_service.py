@@ -1,7 +1,7 @@
 """Service latency, throughput and memory, against a real ``upright360 serve`` on loopback.
 
 - /upright on a 2048x1024 JPEG: p50 / p90 latency with one client (TTA on, the default), for a
-  tilted room (the lines refine the CNN's exact views) and for a scene without lines (ground
+  tilted room (the lines refine the CNN's single view) and for a scene without lines (ground
   and sky: the CNN's horizon views answer too);
 - /pipeline on a 2048x1024 JPEG: p50 with one client; throughput with 1 and 4 clients (12
   requests from one client, then 6 from each of 4, repeated ``--rounds`` times; medians),

@@ -4,11 +4,11 @@ Tilts every panorama of ``--split`` (default: train) to ``--poses`` Fibonacci po
 ``poses.dealt_poses`` as eval-upright, another seed), runs the service's VectorUp (the int8
 copy; ``--upright-model upright`` for the float model) with both view sets of its test-time
 augmentation, detects the line segments once per sample, then refines with every gate of
-``--gates`` (the search radius around the exact views' vector, degrees), keeping the horizon
-views' vector where nothing is refined, as the service does. Prints, per gate, the share
-under 5 degrees, the share made worse by more than 2 degrees than the CNN (its horizon
-views), and the share refined. The README says
-how this table and the validation split set the default gate.
+``--gates`` (the search radius around the exact views' vector, degrees; the service searches
+around its single view first), keeping the horizon views' vector where nothing is refined.
+Prints, per gate, the share under 5 degrees, the share made worse by more than 2 degrees than
+the CNN (its horizon views), and the share refined. The README says how this table and the
+validation split set the default gate.
 ``--synthetic N`` uses N synthetic rooms that the upright model never saw (seeds from
 2,000,000; its training scenes start at 1,000,000, eval-depth's at 4,000,000) instead, one
 pose each with pitch in [-90, 90] and roll in [-180, 180] as in eval-depth.

@@ -497,7 +497,7 @@ def test_a_refinement_onto_a_horizontal_axis_is_shown_to_axisup():
     assert result.reason.startswith("room frame")
 
 
-def test_the_lines_refine_the_exact_views_and_line_free_scenes_get_the_horizon_views():
+def test_the_lines_refine_the_single_view_and_line_free_scenes_get_the_horizon_views():
     model, axis = shipped_vectorup(), shipped_axisup()
     bare = tilted(bare_outdoor(5), TILTS[2])  # ground and sky: nothing to refine
     small = model.model_input(bare)
@@ -511,8 +511,11 @@ def test_the_lines_refine_the_exact_views_and_line_free_scenes_get_the_horizon_v
     room = tilted_room(0)
     result = estimate_upright(room, model, axis)
     assert result.refinement.refined
-    prior = model.estimate(model.model_input(room), exact_views=True).vector
-    np.testing.assert_allclose(result.estimate.vector, prior, atol=1e-9)
+    small = model.model_input(room)
+    single = model.estimate(small, augment=False).vector
+    np.testing.assert_allclose(result.estimate.vector, single, atol=1e-9)
+    exact = model.estimate(small, exact_views=True).vector
+    assert sphere.angular_error_deg(exact, single) > 0.01  # not the exact views' prior
 
 
 def test_combined_confidence_counts_the_cnn_only_as_far_as_it_agrees():

@@ -8,9 +8,10 @@ AxisUp (``service.inference.axis``), shown the panorama aligned with the frame (
 vertical found, or with the CNN's vector where no lines are), decides that. So the lines find
 the frame, and a model trained for exactly that decision picks its axis and sign.
 
-1. The CNN's exact views (column shifts, mirrors) give the prior v0; the lines search within
-   30 degrees of it, then within ``WIDE_GATE_DEG`` with Manhattan evidence only; failing both,
-   the strongest room frame anywhere (Manhattan evidence, any direction).
+1. The CNN's single view gives the prior v0; the lines search within 30 degrees of it, then
+   within ``WIDE_GATE_DEG`` with Manhattan evidence only; failing both, the strongest room
+   frame anywhere (Manhattan evidence, any direction). Where that finds nothing, the CNN's
+   exact views (column shifts, mirrors), less often far off, give v0 for a second search.
 2. A vertical or frame found: AxisUp decides among its signed axes (``choose_axis``); an axis
    other than the vertical found is polished by the lines around it.
 3. No lines: the CNN's horizon views answer, and AxisUp checks their sign; where it sees the
@@ -59,8 +60,9 @@ class UprightResult:
     """The learned estimate, its optional line-based refinement, the axis decision, and the
     vector to use.
 
-    ``estimate``: the CNN's estimate behind ``vector``: the exact views' one that the lines
-    refined, or else the horizon views' one. ``axis``: AxisUp's decision on the frame (None
+    ``estimate``: the CNN's estimate behind ``vector``: the one the lines refined (the single
+    view's, or the exact views' where the first search found nothing), or else the horizon
+    views' one. ``axis``: AxisUp's decision on the frame (None
     without refinement). ``confidence`` in [0, 1]: ``combined_confidence`` (None without
     augmentation and refinement). ``timings_ms``: ``upright`` (the CNN's and AxisUp's
     passes) and ``refine`` (the line search after the detection), milliseconds.
@@ -193,11 +195,12 @@ def estimate_upright(
     maps the raw confidence of a refined or line-free answer to its calibrated value (the raw
     score without it); ``axis_views``: AxisUp's test-time views.
 
-    The lines search around the CNN's exact views (less often far off than the horizon
-    views). Where they find nothing, the horizon views answer and AxisUp checks them. The
-    line segments do not depend on the CNN's answer: with a ``line_pool`` they are detected
-    on one of its threads while the CNN runs. ``model_input``: ``image`` at the model's
-    input size, if the caller has it already (AxisUp shares it when its size is the same).
+    The lines search around the CNN's single view, and again around its exact views (with
+    ``augment``) where they find nothing there. Where neither finds a vertical, the horizon
+    views answer and AxisUp checks them. The line segments do not depend on the CNN's
+    answer: with a ``line_pool`` they are detected on one of its threads while the CNN runs.
+    ``model_input``: ``image`` at the model's input size, if the caller has it already (AxisUp
+    shares it when its size is the same).
     """
     if model_input is None:
         model_input = model.model_input(image)  # resized once, for every model pass
@@ -216,17 +219,25 @@ def estimate_upright(
         raise ValueError("the refinement needs an AxisUp model")
     rgb = pixels.to_rgb8(image)
     found = line_pool.submit(detect_segments, rgb) if line_pool else None
-    prior = model.estimate(model_input, augment=augment, exact_views=True)
+    single = model.estimate(model_input, augment=False)
     axis_input = (
         model_input if axis_model.input_hw == model.input_hw else axis_model.model_input(rgb)
     )
     segments = found.result() if found else detect_segments(rgb)
+    prior, upright_ms = single, single.inference_ms
     start = time.perf_counter()
     refinement, decision = refine_estimate(
         prior.vector, segments, axis_model, axis_input, axis_views
     )
     refine_ms = (time.perf_counter() - start) * 1000.0
-    upright_ms = prior.inference_ms
+    if not refinement.refined and augment:  # the exact views: a closer prior, a second search
+        prior = model.estimate(model_input, exact_views=True)
+        upright_ms += prior.inference_ms
+        start = time.perf_counter()
+        refinement, decision = refine_estimate(
+            prior.vector, segments, axis_model, axis_input, axis_views
+        )
+        refine_ms += (time.perf_counter() - start) * 1000.0
     if refinement.refined:
         raw = combined_confidence(
             prior.confidence, refinement.confidence, refinement.correction_deg
@@ -244,7 +255,7 @@ def estimate_upright(
         )
     answer = prior
     if augment:
-        answer = model.estimate(model_input)
+        answer = model.estimate(model_input, first=single.vector)
         upright_ms += answer.inference_ms
     up, decision = choose_axis(axis_input, [answer.vector], axis_model, axis_views)
     upright_ms += decision.inference_ms
