@@ -101,3 +101,32 @@ def test_by_kind_and_made_worse_shares():
     assert s["worse_by_2deg"] == pytest.approx(0.5)
     table = eval_upright.format_table({"X": {**s, "max_cell_median_deg": None}})
     assert "  a.jpg" in table and "66.7%" in table.splitlines()[-1]
+
+
+def test_the_confidence_bands_are_those_of_the_calibrated_confidence_the_service_serves(tmp_path):
+    """A calibration table beside the models is applied as the service applies it: with a
+    table that maps every raw score to one value, every answer lands in that value's band."""
+    from service.cli.main import main
+    from service.synthetic import generate
+    from tests.conftest import MODELS
+
+    images = tmp_path / "images"
+    images.mkdir()
+    codecs.write_image(images / "room.png", generate(7, height=128, kind="indoor").rgb)
+    bands_by_value = {}
+    for value in (0.2, 0.97):
+        models = tmp_path / f"models-{value}"
+        models.mkdir()
+        for path in MODELS.glob("upright*"):
+            (models / path.name).symlink_to(path)
+        table = {"scores": [0.0, 1.0], "values": [value, value], "count": 2}
+        (models / "confidence.json").write_text(json.dumps({"refined": table, "line_free": table}))
+        out = tmp_path / f"out-{value}"
+        args = ["eval-upright", "--images", str(images), "--poses", "2", "--models", str(models)]
+        assert main([*args, "--variants", "int8-tta-refine", "--out", str(out)]) == 0
+        (result,) = json.loads((out / "upright_results.json").read_text()).values()
+        bands_by_value[value] = {
+            (b["low"], b["high"]): b["count"] for b in result["confidence"]["bands"] if b["count"]
+        }
+    assert bands_by_value[0.2] == {(0.0, 0.5): 2}
+    assert bands_by_value[0.97] == {(0.95, 0.99): 2}

@@ -32,6 +32,7 @@ from service.evaluation import conditions, plots, poses
 from service.evaluation.datasets import real_panoramas, split_real
 from service.geometry import sphere
 from service.inference.axis import DEFAULT_AXIS_MODEL, AxisClassifier
+from service.inference.calibration import ConfidenceCalibration
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
 from service.inference.upright import UprightEstimator
 from service.pipeline.engine import Engine, UprightOptions
@@ -196,7 +197,8 @@ def evaluate(args: argparse.Namespace) -> dict:
         if any(v.refine for v in variants)
         else None
     )
-    engine = Engine(estimators, axis)  # the service's engine; the manifests' names as choices
+    # the service's engine (the manifests' names as choices), its confidence calibrated as served
+    engine = Engine(estimators, axis, calibration=ConfidenceCalibration.beside_models(args.models))
     lattice = poses.dealt_poses(args.poses, len(paths), args.seed)
     rows = [(variant, condition) for condition in args.conditions for variant in variants]
     records = {

@@ -55,6 +55,13 @@ class ConfidenceCalibration:
             raise ValueError(f"confidence calibration {path} is missing or invalid: {exc}") from exc
         return cls(tables)
 
+    @classmethod
+    def beside_models(cls, models_dir: str | Path) -> ConfidenceCalibration | None:
+        """The calibration file ``DEFAULT_CALIBRATION`` in ``models_dir``, or None without
+        one (the raw scores are then the confidence)."""
+        table = Path(models_dir) / DEFAULT_CALIBRATION
+        return cls.load(table) if table.is_file() else None
+
     def apply(self, kind: str, score: float | None) -> float | None:
         """The calibrated confidence of a raw ``score`` of an answer of ``kind``."""
         if score is None:

@@ -18,7 +18,7 @@ import numpy as np
 from service.errors import InputError
 from service.geometry import resample, sphere
 from service.inference.axis import DEFAULT_AXIS_MODEL, AxisClassifier
-from service.inference.calibration import DEFAULT_CALIBRATION, ConfidenceCalibration
+from service.inference.calibration import ConfidenceCalibration
 from service.inference.depth import DepthEstimator, DepthPrediction
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL, load_manifest
 from service.inference.upright import UprightEstimator
@@ -117,8 +117,7 @@ class Engine:
                 raise ValueError(f"model file not found: {manifest.path}")
         upright = {c: UprightEstimator(manifests[c], upright_threads) for c in UPRIGHT_CHOICES}
         axis = AxisClassifier(manifests["axis"], upright_threads)
-        table = Path(models_dir) / DEFAULT_CALIBRATION
-        calibration = ConfidenceCalibration.load(table) if table.is_file() else None
+        calibration = ConfidenceCalibration.beside_models(models_dir)
         depth = DepthEstimator(manifests["depth"], depth_threads) if with_depth else None
         return cls(upright, axis, depth, image_threads, calibration)
 
