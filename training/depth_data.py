@@ -58,7 +58,10 @@ def build_depth_cache(
 def depth_batches(
     cache: DepthCache, batch_size: int, rng: np.random.Generator
 ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-    """Endless shuffled batches with a random yaw (column shift) and mirror per sample."""
+    """Endless shuffled batches with a random yaw (column shift) and mirror per sample;
+    ``ValueError`` if the cache holds fewer scenes than one batch."""
+    if batch_size > len(cache):
+        raise ValueError(f"batches of {batch_size} need as many scenes; the cache has {len(cache)}")
     while True:
         order = rng.permutation(len(cache))
         for start in range(0, len(order) - batch_size + 1, batch_size):

@@ -3,7 +3,9 @@
 Loss: scale-invariant log loss (Eigen, variance weight 0.85) + a log-depth gradient loss on
 synthetic scenes (a share of them turned by a small tilt, ``depth_data.small_tilt``); with
 ``--real DIR ...`` also the terms of ``depth_real_terms`` on real panoramas without depth.
-Validation: Abs Rel after median scaling on held-out scenes (seeds disjoint from training).
+Validation: Abs Rel after median scaling on held-out scenes (seeds disjoint from training),
+after the batch-norm statistics are re-estimated on ``--bn-samples`` training samples
+(``training.batch_norm``; the export re-estimates them the same way).
 The export calibrates the manifest's ``scale`` on those scenes (``global_scale``) and judges
 ``metric`` with it.
 """
@@ -11,6 +13,7 @@ The export calibrates the manifest's ``scale`` on those scenes (``global_scale``
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +21,7 @@ import torch
 
 from service.evaluation.depth_metrics import depth_metrics, global_scale
 from service.inference import preprocess
-from training import augment
+from training import augment, batch_norm
 from training.depth_data import build_depth_cache, depth_batches, small_tilt
 from training.depth_model import DepthNet, gradient_loss, scale_invariant_loss
 from training.depth_real_terms import load_real, real_terms
@@ -27,6 +30,7 @@ from training.loop import run_epochs
 
 TRAIN_FIRST_SEED = 2_000_000
 VAL_FIRST_SEED = 3_000_000  # eval-depth uses seeds from 4_000_000 on
+BN_BATCH = 16  # samples per batch when the batch-norm statistics are re-estimated
 
 
 def predict(model: DepthNet, rgb: np.ndarray, device: str) -> np.ndarray:
@@ -83,7 +87,23 @@ def run(args: argparse.Namespace) -> int:
             loss = loss + args.consistency_weight * consistency + args.plane_weight * plane
         return loss, len(images)
 
+    def statistics_batches() -> Iterator[torch.Tensor]:
+        """``--bn-samples`` training samples as in ``step`` (the same ones each time)."""
+        bn_rng = np.random.default_rng(args.seed + 1)
+        size = min(BN_BATCH, len(train))
+        batches = depth_batches(train, size, bn_rng)
+        for _ in range(max(1, args.bn_samples // size)):
+            images, depths = next(batches)
+            pairs = [
+                small_tilt(image, depth, bn_rng, args.tilt_max_deg, args.tilt_share)
+                for image, depth in zip(images, depths, strict=True)
+            ]
+            images = np.stack([augment.photometric(image, bn_rng) for image, _ in pairs])
+            yield torch.from_numpy(preprocess.normalise(images)).to(args.device)
+
     def validate() -> dict[str, float]:
+        if args.bn_samples:
+            batch_norm.reestimate(model, statistics_batches())
         return depth_metrics(predict(model, val.rgb, args.device), np.asarray(val.depth))
 
     state = run_epochs(
@@ -99,6 +119,8 @@ def run(args: argparse.Namespace) -> int:
         resume_lr=args.resume_lr,
     )
     if args.export:
+        if args.bn_samples:  # best.pt holds the statistics it was validated with
+            batch_norm.reestimate(model, statistics_batches())
         state = {**state, "exported": args.export_checkpoint}
         preds, gts = predict(model, val.rgb, args.device), np.asarray(val.depth)
         scale = global_scale(preds, gts)

@@ -110,6 +110,13 @@ def add_train_depth(sub: argparse._SubParsersAction) -> None:
         "--resume-lr", type=float, default=None, help="on resuming, set the learning rate to this"
     )
     p.add_argument("--frozen-blocks", type=int, default=5)
+    p.add_argument(
+        "--bn-samples",
+        type=int,
+        default=256,
+        help="training samples that re-estimate the batch-norm statistics before each "
+        "validation and the export (0: the running statistics as trained)",
+    )
     p.add_argument("--threads", type=int, default=0, help="torch threads (0: all cores)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--seed", type=int, default=0)
