@@ -35,6 +35,14 @@ def test_upright_answers_with_the_schema_and_its_timings(app_client, room_jpeg):
     assert set(body["timings_ms"]) == {"decode", "upright", "refine"}
     assert body["input"] == {"width": 512, "height": 256, "format": "jpeg", "notes": []}
     np.testing.assert_allclose(np.array(body["rotation"]) @ body["upright"], [0, 0, 1], atol=1e-9)
+    assert body["refined"] and body["spread_deg"] is None  # the lines refined one CNN view
+
+
+def test_a_spread_is_reported_where_the_cnn_answers_with_its_views(app_client, room_jpeg):
+    body = post(app_client, "/upright", room_jpeg, refine="false").json()
+    assert body["spread_deg"] >= 0.0  # the 16 horizon views
+    body = post(app_client, "/upright", room_jpeg, refine="false", augment="false").json()
+    assert body["spread_deg"] is None
 
 
 @pytest.mark.parametrize(

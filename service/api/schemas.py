@@ -42,7 +42,10 @@ class UprightResponse(BaseModel):
         "raised by the views' as far as the CNN's vector agrees with the refined one; null "
         "when neither gives evidence or the caller gave the vector"
     )
-    spread_deg: float | None = Field(description="median angle of the views to the estimate")
+    spread_deg: float | None = Field(
+        description="median angle of the CNN's test-time views to their estimate, degrees "
+        "(null where one view was used)"
+    )
     flipped_suspect: bool = Field(description="some views point down instead of up")
     refined: bool = Field(description="vanishing points of line segments refined the vector")
     inliers: int = Field(description="line segments supporting the refined vertical")
