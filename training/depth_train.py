@@ -69,15 +69,22 @@ def run(args: argparse.Namespace) -> int:
     stream = depth_batches(train, args.batch_size, rng)
     real = load_real(args.real, height) if args.real else None
 
-    def step() -> tuple[torch.Tensor, int]:
-        images, depths = next(stream)
+    def augmented(
+        batch: tuple[np.ndarray, np.ndarray], generator: np.random.Generator
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """A batch as the model trains on it (small tilts, photometric jitter): the
+        normalised input and the depth (N, 1, H, W)."""
         pairs = [
-            small_tilt(image, depth, rng, args.tilt_max_deg, args.tilt_share)
-            for image, depth in zip(images, depths, strict=True)
+            small_tilt(image, depth, generator, args.tilt_max_deg, args.tilt_share)
+            for image, depth in zip(*batch, strict=True)
         ]
-        images = np.stack([augment.photometric(image, rng) for image, _ in pairs])
+        images = np.stack([augment.photometric(image, generator) for image, _ in pairs])
         x = torch.from_numpy(preprocess.normalise(images)).to(args.device)
         target = torch.from_numpy(np.stack([depth for _, depth in pairs])[:, None]).to(args.device)
+        return x, target
+
+    def step() -> tuple[torch.Tensor, int]:
+        x, target = augmented(next(stream), rng)
         log_depth = model.log_depth(x)
         loss = scale_invariant_loss(log_depth, target) + 0.5 * gradient_loss(log_depth, target)
         if real is not None:
@@ -85,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
                 model, real, rng, args.real_batch, args.tilt_max_deg, args.device
             )
             loss = loss + args.consistency_weight * consistency + args.plane_weight * plane
-        return loss, len(images)
+        return loss, len(x)
 
     def statistics_batches() -> Iterator[torch.Tensor]:
         """``--bn-samples`` training samples as in ``step`` (the same ones each time)."""
@@ -93,13 +100,7 @@ def run(args: argparse.Namespace) -> int:
         size = min(BN_BATCH, len(train))
         batches = depth_batches(train, size, bn_rng)
         for _ in range(max(1, args.bn_samples // size)):
-            images, depths = next(batches)
-            pairs = [
-                small_tilt(image, depth, bn_rng, args.tilt_max_deg, args.tilt_share)
-                for image, depth in zip(images, depths, strict=True)
-            ]
-            images = np.stack([augment.photometric(image, bn_rng) for image, _ in pairs])
-            yield torch.from_numpy(preprocess.normalise(images)).to(args.device)
+            yield augmented(next(batches), bn_rng)[0]
 
     def validate() -> dict[str, float]:
         if args.bn_samples:

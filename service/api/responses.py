@@ -67,8 +67,7 @@ def upright_fields(
     return {
         **vector_fields(v),
         "confidence": result.confidence if result else None,
-        # a spread needs several views: None for one (e.g. the single view the lines refined)
-        "spread_deg": estimate.spread_deg if estimate and len(estimate.views) > 1 else None,
+        "spread_deg": estimate.spread_deg if estimate else None,
         "flipped_suspect": result.flipped_suspect if result else False,
         **refinement_fields(result.refinement if result else None),
         "model": estimate.model if estimate else "caller",

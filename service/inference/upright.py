@@ -39,14 +39,15 @@ class UprightEstimate:
     """An estimated up vector with its augmented views.
 
     ``views``: the (n, 3) per-view estimates mapped back to the input frame. ``spread_deg``:
-    median angle between the views and ``vector``. ``confidence`` in [0, 1] falls with the
-    spread (0.5 at 5 degrees); None without augmentation. ``flipped_suspect``: some views
-    point more than 90 degrees away from the others (up/down confusion).
+    median angle between the views and ``vector`` (None for a single view). ``confidence`` in
+    [0, 1] falls with the spread (0.5 at 5 degrees); None without augmentation.
+    ``flipped_suspect``: some views point more than 90 degrees away from the others (up/down
+    confusion).
     """
 
     vector: np.ndarray
     views: np.ndarray
-    spread_deg: float
+    spread_deg: float | None
     confidence: float | None
     flipped_suspect: bool
     model: str
@@ -196,7 +197,7 @@ class UprightEstimator:
             vector, spread, flipped = combine_views(vectors)
         else:
             vectors = self.predict(model_input[None])
-            vector, spread, flipped = vectors[0], 0.0, False
+            vector, spread, flipped = vectors[0], None, False
         elapsed = (time.perf_counter() - start) * 1000.0
         return UprightEstimate(
             vector=vector,

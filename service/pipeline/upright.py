@@ -224,20 +224,18 @@ def estimate_upright(
         model_input if axis_model.input_hw == model.input_hw else axis_model.model_input(rgb)
     )
     segments = found.result() if found else detect_segments(rgb)
-    prior, upright_ms = single, single.inference_ms
-    start = time.perf_counter()
-    refinement, decision = refine_estimate(
-        prior.vector, segments, axis_model, axis_input, axis_views
-    )
-    refine_ms = (time.perf_counter() - start) * 1000.0
-    if not refinement.refined and augment:  # the exact views: a closer prior, a second search
-        prior = model.estimate(model_input, exact_views=True)
+    upright_ms, refine_ms = 0.0, 0.0
+    for exact in (False, True) if augment else (False,):
+        # the single view first; the exact views, less often far off, only if it found nothing
+        prior = model.estimate(model_input, exact_views=True) if exact else single
         upright_ms += prior.inference_ms
         start = time.perf_counter()
         refinement, decision = refine_estimate(
             prior.vector, segments, axis_model, axis_input, axis_views
         )
         refine_ms += (time.perf_counter() - start) * 1000.0
+        if refinement.refined:
+            break
     if refinement.refined:
         raw = combined_confidence(
             prior.confidence, refinement.confidence, refinement.correction_deg
