@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import cv2
 import numpy as np
@@ -27,6 +28,7 @@ from service.geometry.vanishing import (
 from service.inference.axis import UP_AXIS, AxisClassifier
 from service.inference.upright import UprightEstimator
 from service.pipeline.upright import (
+    LINE_VIEW_PARTS,
     combined_confidence,
     estimate_upright,
     frame_rotation,
@@ -516,6 +518,22 @@ def test_the_lines_refine_the_single_view_and_line_free_scenes_get_the_horizon_v
     np.testing.assert_allclose(result.estimate.vector, single, atol=1e-9)
     exact = model.estimate(small, exact_views=True).vector
     assert sphere.angular_error_deg(exact, single) > 0.01  # not the exact views' prior
+
+
+def test_the_line_views_in_parts_give_the_segments_of_all_views_and_the_same_answer():
+    room = tilted_room(0)
+    whole = detect_segments(room)
+    parts = [detect_segments(room, views=part) for part in LINE_VIEW_PARTS]
+    assert all(0 < len(part) < len(whole) for part in parts)
+    joined = LineSegments.concatenate(parts)
+    for name in ("normals", "lengths", "midpoints"):
+        np.testing.assert_array_equal(getattr(joined, name), getattr(whole, name))
+    model, axis = shipped_vectorup(), shipped_axisup()
+    alone = estimate_upright(room, model, axis)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        pooled = estimate_upright(room, model, axis, line_pool=pool)
+    np.testing.assert_array_equal(pooled.vector, alone.vector)
+    assert pooled.confidence == alone.confidence
 
 
 def test_combined_confidence_counts_the_cnn_only_as_far_as_it_agrees():

@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -105,8 +106,16 @@ class LineSegments:
             mid / np.linalg.norm(mid, axis=1, keepdims=True),
         )
 
+    @classmethod
+    def concatenate(cls, parts: Sequence[LineSegments]) -> LineSegments:
+        """The segments of ``parts``, in their order."""
+        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in _SEGMENT_FIELDS))
+
     def __len__(self) -> int:
         return len(self.lengths)
+
+
+_SEGMENT_FIELDS = ("normals", "lengths", "midpoints")
 
 
 @dataclass(frozen=True)
@@ -203,6 +212,7 @@ def detect_segments(
     view_size: int = VIEW_SIZE,
     fov_deg: float = VIEW_FOV_DEG,
     min_length_px: float = MIN_SEGMENT_PX,
+    views: slice = slice(None),
 ) -> LineSegments:
     """Line segments of an equirectangular panorama as great circles (see ``LineSegments``).
 
@@ -212,13 +222,15 @@ def detect_segments(
     pixel-centres-at-integers convention) runs on each and segments shorter than
     ``min_length_px`` view pixels and those along a view's border are dropped. The views overlap
     (every horizon direction is in two of them), so a segment may be reported twice.
+    ``views``: which of the ten views (``LineSegments.concatenate`` of the segments of
+    consecutive slices is the segments of all of them, exactly).
     """
     grey = _grey(image)
     padded = resample.pad_for_sampling(grey, 1)
     lsd = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD, 1.0)
     starts, ends = [np.zeros((0, 3))], [np.zeros((0, 3))]
     maps = _view_maps(grey.shape, int(view_size), float(fov_deg))
-    for rotation, (map_a, map_b) in zip(view_rotations(), maps, strict=True):
+    for rotation, (map_a, map_b) in list(zip(view_rotations(), maps, strict=True))[views]:
         view = cv2.remap(padded, map_a, map_b, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         lines = lsd.detect(view)[0]
         if lines is None:
@@ -269,13 +281,19 @@ def _candidates(
     cand = cand[cand @ v0 >= math.cos(math.radians(max_deviation_deg))]
     cand = np.concatenate([cand, v0[None]])  # v0 itself is a candidate too
     tol = math.sin(math.radians(_SCORE_TOLERANCE_DEG))
-    score = (weights * np.clip(1.0 - ((cand @ normals.T) / tol) ** 2, 0.0, None)).sum(axis=1)
+    support = cand @ normals.T  # then, in place: w * max(0, 1 - (n . c / tol)^2)
+    support /= tol
+    np.square(support, out=support)
+    np.subtract(1.0, support, out=support)
+    np.clip(support, 0.0, None, out=support)
+    support *= weights
+    score = support.sum(axis=1)
+    order = np.argsort(-score)
+    order = order[score[order] > 0]
     chosen: list[np.ndarray] = []
-    for k in np.argsort(-score):
-        if score[k] <= 0 or len(chosen) == _RIVAL_CANDIDATES:
-            break
-        if all(float(cand[k] @ c) < _RIVAL_SEPARATION_COS for c in chosen):
-            chosen.append(cand[k])
+    while len(order) and len(chosen) < _RIVAL_CANDIDATES:  # greedy, best first, kept apart
+        chosen.append(cand[order[0]])
+        order = order[(cand[order] * chosen[-1]).sum(axis=1) < _RIVAL_SEPARATION_COS]
     return chosen
 
 

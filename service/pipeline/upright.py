@@ -53,6 +53,8 @@ from service.io import pixels
 WIDE_GATE_DEG = 45.0  # the search radius of ``find_vertical`` when the usual gate finds nothing
 SURE_PROBABILITY = 0.9  # AxisUp's choice below this probability is flagged (flipped_suspect)
 AXIS_VIEWS = AxisViews(8, 2, 0.98)  # two views, all 8 unless they are sure (bench.tune_axis)
+# the line detection's ten views in two parts of about equal cost, one per line-pool thread
+LINE_VIEW_PARTS = (slice(0, 4), slice(4, 10))
 
 
 @dataclass(frozen=True)
@@ -198,13 +200,14 @@ def estimate_upright(
     The lines search around the CNN's single view, and again around its exact views (with
     ``augment``) where they find nothing there. Where neither finds a vertical, the horizon
     views answer and AxisUp checks them. The line segments do not depend on the CNN's
-    answer: with a ``line_pool`` they are detected on one of its threads while the CNN runs.
+    answer: with a ``line_pool`` they are detected on its threads (``LINE_VIEW_PARTS``) while
+    the CNN runs.
     ``model_input``: ``image`` at the model's input size, if the caller has it already (AxisUp
     shares it when its size is the same).
     """
-    if model_input is None:
-        model_input = model.model_input(image)  # resized once, for every model pass
     if not refine:
+        if model_input is None:
+            model_input = model.model_input(image)
         estimate = model.estimate(model_input, augment=augment)
         timings = {"upright": estimate.inference_ms, "refine": 0.0}
         return UprightResult(
@@ -218,12 +221,20 @@ def estimate_upright(
     if axis_model is None:
         raise ValueError("the refinement needs an AxisUp model")
     rgb = pixels.to_rgb8(image)
-    found = line_pool.submit(detect_segments, rgb) if line_pool else None
+    found = None
+    if line_pool is not None:
+        found = [line_pool.submit(detect_segments, rgb, views=part) for part in LINE_VIEW_PARTS]
+    if model_input is None:
+        model_input = model.model_input(image)  # resized once, for every model pass
     single = model.estimate(model_input, augment=False)
     axis_input = (
         model_input if axis_model.input_hw == model.input_hw else axis_model.model_input(rgb)
     )
-    segments = found.result() if found else detect_segments(rgb)
+    segments = (
+        LineSegments.concatenate([part.result() for part in found])
+        if found
+        else detect_segments(rgb)
+    )
     upright_ms, refine_ms = 0.0, 0.0
     for exact in (False, True) if augment else (False,):
         # the single view first; the exact views, less often far off, only if it found nothing
