@@ -167,3 +167,15 @@ def test_metrics_by_hand():
     # one image 2x too far, one 4x: the factor that best puts both in metres is 1/sqrt(8)
     preds = np.stack([pred, 2 * pred])
     assert global_scale(preds, np.stack([gt, gt])) == pytest.approx(1 / math.sqrt(8))
+
+
+def test_abs_rel_over_the_sphere_weights_a_polar_cap_by_its_solid_angle():
+    # 10% too far above latitude 60 degrees, exact elsewhere (the median is untouched): per
+    # pixel the cap is 30/180 of the rows; on the sphere it is (1 - sin 60) / 2 of the area
+    gt = np.full((180, 360), 3.0, np.float32)
+    pred = gt.copy()
+    pred[:30] *= 1.1
+    m = image_metrics(pred, gt)
+    assert m["abs_rel"] == pytest.approx(0.1 * 30 / 180, rel=1e-3)
+    cap = (1 - math.sin(math.radians(60))) / 2
+    assert m["abs_rel_sphere"] == pytest.approx(0.1 * cap, rel=1e-3)

@@ -1,4 +1,5 @@
-"""``upright360 eval-depth`` on synthetic rooms: the table, the unscaled column, the metric line."""
+"""``upright360 eval-depth`` on synthetic rooms: the table, the unscaled column, the tilt and
+metric lines."""
 
 from __future__ import annotations
 
@@ -20,6 +21,9 @@ def test_eval_depth_table_with_unscaled_abs_rel_and_metric_line(tmp_path):
     # aligning with the exact vector costs only the resampling (0.0763 vs 0.0734 on 100 rooms)
     assert aligned["abs_rel"] < 1.5 * upright["abs_rel"]
     assert all(r["abs_rel_unscaled"] > 0 for r in rows)
+    tilted = by_name[("depth model + VectorUp", "rotated")]
+    ratio = tilted["abs_rel_sphere"] / upright["abs_rel_sphere"]
+    assert f"over the sphere {ratio:.2f}x" in done.stdout
     metric = load_manifest(DEFAULT_MODELS_DIR / "depth.json").output["metric"]
     assert f"the manifest says {str(metric).lower()}" in done.stdout
     assert (tmp_path / "depth_vs_tilt.png").stat().st_size > 0

@@ -4,10 +4,12 @@ Held-out synthetic RGB-D scenes (seeds from ``--first-seed``, disjoint from trai
 RGB-D panoramas from ``--data DIR`` (``NAME.png|jpg`` with ``NAME.exr``, depth channel ``Y``),
 are rotated with pitch uniform in [-90, 90] and roll uniform in [-180, 180] degrees, as in the
 paper. Depth is compared after median scaling (and as it came, in ``abs_rel_unscaled``),
-invalid pixels masked, capped at ``--max-depth``. The row "true up vector" runs the pipeline
-with the exact vector: the cost of rotating the image and de-rotating the depth alone, without
-any upright error. ``--images DIR ...`` measures the depth model on real upright panoramas
-without ground truth instead (``depth_real``: rotation consistency, floor/ceiling spread).
+invalid pixels masked, capped at ``--max-depth``; ``abs_rel_sphere`` weights pixels by solid
+angle, which makes the tilted rows comparable with the upright ones (``tilt_ratio_line``).
+The row "true up vector" runs the pipeline with the exact vector: the cost of rotating the
+image and de-rotating the depth alone, without any upright error. ``--images DIR ...``
+measures the depth model on real upright panoramas without ground truth instead
+(``depth_real``: rotation consistency, floor/ceiling spread).
 """
 
 from __future__ import annotations
@@ -132,6 +134,19 @@ def metric_scale_line(rows: list[dict], manifest_metric: bool) -> str:
     )
 
 
+def tilt_ratio_line(rows: list[dict]) -> str:
+    """Tilted input through the pipeline (the service's estimate) against upright input,
+    Abs Rel per pixel (the paper's) and over the sphere (the same errors in any frame)."""
+    by_name = {(r["framework"], r["orientation"]): r for r in rows}
+    tilted = by_name[("depth model + VectorUp", "rotated")]
+    upright = by_name[("depth model", "original")]
+    ratios = {m: tilted[m] / upright[m] for m in ("abs_rel", "abs_rel_sphere")}
+    return (
+        f"tilt: pipeline on rotated / upright input, Abs Rel per pixel {ratios['abs_rel']:.2f}x, "
+        f"over the sphere {ratios['abs_rel_sphere']:.2f}x"
+    )
+
+
 def real_images(args: argparse.Namespace) -> list[datasets.RealPanorama]:
     """The panoramas of ``--images`` in ``--split``."""
     found = datasets.real_panoramas(*args.images)
@@ -252,6 +267,7 @@ def _run(args: argparse.Namespace) -> int:
     results = evaluate(args)
     rows = table(results)
     print(format_table(rows))
+    print(tilt_ratio_line(rows))
     depth_manifest = load_manifest(Path(args.models) / f"{args.depth_model}.json")
     print(metric_scale_line(rows, bool(depth_manifest.output.get("metric"))))
     write_figures(Path(args.out), results)

@@ -1,8 +1,16 @@
-"""Depth error metrics of the paper's Table I (Eigen et al.), with median scaling."""
+"""Depth error metrics of the paper's Table I (Eigen et al.), with median scaling.
+
+The paper's metrics are means over the pixels of the equirectangular image, which weight the
+sphere unevenly (a row near a pole covers cos(latitude) of the solid angle of a row at the
+horizon), so they depend on the frame: the same depth errors, tilted, give another mean.
+``abs_rel_sphere`` weights each pixel by its solid angle, so that it does not.
+"""
 
 from __future__ import annotations
 
 import numpy as np
+
+from service.geometry import sphere
 
 METRIC_NAMES = (
     "abs_rel",
@@ -13,6 +21,7 @@ METRIC_NAMES = (
     "delta2",
     "delta3",
     "abs_rel_unscaled",
+    "abs_rel_sphere",
 )
 # A depth manifest may say ``metric: true`` only when Abs Rel as predicted is within this factor
 # of the median-scaled Abs Rel.
@@ -22,7 +31,7 @@ METRIC_SCALE_RATIO = 1.5
 def image_metrics(
     pred: np.ndarray, gt: np.ndarray, max_depth: float | None = None, median_scaling: bool = True
 ) -> dict[str, float]:
-    """Metrics of one depth map against ground truth (metres; gt 0 = invalid, masked).
+    """Metrics of one depth map (H, 2H) against ground truth (metres; gt 0 = invalid, masked).
 
     With ``median_scaling`` the prediction is scaled by median(gt) / median(pred) over the
     valid pixels (paper Eq. 4). ``max_depth`` caps both (and masks gt beyond it).
@@ -32,6 +41,7 @@ def image_metrics(
         valid &= gt <= max_depth
     if not valid.any():
         raise ValueError("no valid ground-truth pixels to compare")
+    solid_angle = np.broadcast_to(np.cos(sphere.latitudes(gt.shape[0]))[:, None], gt.shape)
     p = pred[valid].astype(np.float64)
     g = gt[valid].astype(np.float64)
     raw = p if max_depth is None else np.minimum(p, max_depth)
@@ -41,8 +51,9 @@ def image_metrics(
     if max_depth is not None:
         p = np.minimum(p, max_depth)
     ratio = np.maximum(p / g, g / p)
+    abs_rel = np.abs(p - g) / g
     return {
-        "abs_rel": float(np.mean(np.abs(p - g) / g)),
+        "abs_rel": float(np.mean(abs_rel)),
         "sq_rel": float(np.mean((p - g) ** 2 / g)),
         "rms": float(np.sqrt(np.mean((p - g) ** 2))),
         "rms_log": float(np.sqrt(np.mean((np.log(p) - np.log(g)) ** 2))),
@@ -50,6 +61,7 @@ def image_metrics(
         "delta2": float(np.mean(ratio < 1.25**2)),
         "delta3": float(np.mean(ratio < 1.25**3)),
         "abs_rel_unscaled": abs_rel_unscaled,
+        "abs_rel_sphere": float(np.average(abs_rel, weights=solid_angle[valid])),
     }
 
 
