@@ -98,3 +98,29 @@ def test_plane_loss_of_the_training_terms_is_zero_on_planes():
     log_planes = torch.from_numpy(np.log(planes).astype(np.float32))[None, None]
     assert float(plane_loss(log_planes)) < 1e-5
     assert float(plane_loss(torch.full_like(log_planes, 1.0))) > 0.03
+
+
+def test_rotation_consistency_term_is_small_for_a_pixelwise_model_and_large_for_a_fixed_one(room):
+    """A depth that follows the pixels (log depth = a function of the colour) moves with
+    every yaw, tilt and mirror, so its consistency term is near zero; a depth fixed to the
+    image grid (a left-to-right ramp) does not move with them."""
+    torch = pytest.importorskip("torch")
+    from training.depth_real_terms import RealPanoramas, real_terms
+
+    class PixelDepth(torch.nn.Module):
+        def log_depth(self, x: torch.Tensor) -> torch.Tensor:
+            return 0.5 * x.mean(dim=1, keepdim=True)
+
+    class GridDepth(torch.nn.Module):
+        def log_depth(self, x: torch.Tensor) -> torch.Tensor:
+            ramp = torch.linspace(0.0, 2.0, x.shape[3])
+            return ramp.expand(x.shape[0], 1, x.shape[2], x.shape[3]) + 0.0 * x[:, :1]
+
+    real = RealPanoramas(np.stack([room.rgb, room.rgb[:, ::-1]]), np.array([True, True]))
+
+    def terms(model: torch.nn.Module) -> list[float]:
+        rngs = [np.random.default_rng(seed) for seed in range(4)]
+        return [float(real_terms(model, real, rng, 2, 10.0, "cpu")[0]) for rng in rngs]
+
+    pixel, grid = terms(PixelDepth()), terms(GridDepth())
+    assert max(pixel) < 0.2 * min(grid)

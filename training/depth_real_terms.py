@@ -1,9 +1,10 @@
 """Terms on real upright panoramas without depth, beside the supervised synthetic loss.
 
-- **Tilt consistency**: the model's own depth of an upright real panorama (no gradient),
-  turned by a small tilt (``depth_data.small_tilt_rotation``, depth-safe), is the target of
-  the model on the same panorama turned the same way (scale-invariant loss): what a rotation
-  does to the panorama, it must do to the depth.
+- **Rotation consistency**: the model's own depth of an upright real panorama (no
+  gradient), turned by a yaw by any angle and a small tilt (``depth_data.small_tilt_rotation``,
+  depth-safe) and mirrored half of the time, is the target of the model on the same panorama
+  transformed the same way (scale-invariant loss): what a rotation or a mirror does to the
+  panorama, it must do to the depth (the transforms of ``depth_real.rotation_consistency``).
 - **Planes**: in indoor panoramas, ``log(d sin|lat|)`` in the floor and ceiling bands of
   ``service.evaluation.depth_real`` should be one constant each: the mean absolute deviation
   from its median (robust to furniture and lamps).
@@ -22,7 +23,7 @@ import torch
 
 from service.evaluation import datasets, poses
 from service.evaluation.depth_real import CEILING_LAT_DEG, FLOOR_LAT_DEG, latitude_band
-from service.geometry import resample
+from service.geometry import resample, sphere
 from service.inference import preprocess
 from service.io import pixels
 from training.depth_data import small_tilt_rotation
@@ -69,30 +70,32 @@ def real_terms(
     max_tilt_deg: float,
     device: str,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """(tilt consistency, plane loss) on ``batch_size`` real panoramas with a random yaw and
-    mirror; the plane loss is 0 when the batch holds no indoor panorama."""
+    """(rotation consistency, plane loss) on ``batch_size`` real panoramas with a random yaw
+    and mirror; the plane loss is 0 when the batch holds no indoor panorama."""
     index = rng.choice(len(real), batch_size, replace=False)
-    upright, tilted, targets_rotation = [], [], []
+    upright, moved, transforms = [], [], []
     for i in index:
         image = np.roll(real.rgb[i], int(rng.integers(real.rgb.shape[2])), axis=1)
         if rng.random() < 0.5:
             image = image[:, ::-1]
         image = np.ascontiguousarray(image)
-        rotation = small_tilt_rotation(rng, max_tilt_deg)
+        yaw = sphere.yaw_matrix(rng.uniform(0.0, 2.0 * np.pi))
+        rotation = small_tilt_rotation(rng, max_tilt_deg) @ yaw
+        mirror = bool(rng.random() < 0.5)
+        turned = resample.rotate(image, rotation)
         upright.append(image)
-        tilted.append(resample.rotate(image, rotation))
-        targets_rotation.append(rotation)
-    x = torch.from_numpy(preprocess.normalise(np.stack(upright + tilted))).to(device)
+        moved.append(np.ascontiguousarray(turned[:, ::-1]) if mirror else turned)
+        transforms.append((rotation, mirror))
+    x = torch.from_numpy(preprocess.normalise(np.stack(upright + moved))).to(device)
     log_depth = model.log_depth(x)
-    log_upright, log_tilted = log_depth[:batch_size], log_depth[batch_size:]
+    log_upright, log_moved = log_depth[:batch_size], log_depth[batch_size:]
     teacher = torch.exp(log_upright.detach())[:, 0].cpu().numpy()
-    targets = np.stack(
-        [
-            resample.rotate_depth(np.ascontiguousarray(d), r)
-            for d, r in zip(teacher, targets_rotation, strict=True)
-        ]
-    )
-    consistency = scale_invariant_loss(log_tilted, torch.from_numpy(targets)[:, None].to(device))
+    targets = []
+    for depth, (rotation, mirror) in zip(teacher, transforms, strict=True):
+        target = resample.rotate_depth(np.ascontiguousarray(depth), rotation)
+        targets.append(target[:, ::-1] if mirror else target)
+    target = torch.from_numpy(np.ascontiguousarray(np.stack(targets))[:, None]).to(device)
+    consistency = scale_invariant_loss(log_moved, target)
     indoor = torch.from_numpy(real.indoor[index]).to(device)
     plane = plane_loss(log_upright[indoor]) if bool(indoor.any()) else log_depth.sum() * 0.0
     return consistency, plane
