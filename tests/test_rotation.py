@@ -308,6 +308,9 @@ def test_invalid_rotation_and_options_raise():
         resample.rotate(image, np.eye(2))
     with pytest.raises(ValueError, match="proper rotation"):
         resample.rotate(image, np.diag([1.0, 1.0, -1.0]))
+    with pytest.raises(ValueError, match="proper rotation"):
+        resample.rotate(image, 1.0001 * np.eye(3))
+    resample.rotate(image, np.eye(3) + 1e-8)  # rounding noise is no error
     with pytest.raises(ValueError, match="finite"):
         resample.rotate(image, np.full((3, 3), np.nan))
     with pytest.raises(ValueError, match="interpolation"):

@@ -172,9 +172,16 @@ def check_rotation(rotation: np.ndarray) -> np.ndarray:
     r = np.asarray(rotation, dtype=np.float64)
     if r.shape != (3, 3) or not np.all(np.isfinite(r)):
         raise ValueError(f"rotation must be a finite 3x3 matrix. Got shape {r.shape}.")
-    if not np.allclose(r @ r.T, np.eye(3), atol=1e-6) or np.linalg.det(r) < 0:
+    # np.allclose(r @ r.T, I, atol=1e-6) and det(r) >= 0, without their per-call overhead
+    orthonormal = np.all(np.abs(r @ r.T - _EYE) <= _ORTHONORMAL_TOLERANCE)
+    (a, b, c), (d, e, f), (g, h, i) = r.tolist()
+    if not orthonormal or a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) < 0:
         raise ValueError("rotation must be a proper rotation matrix (orthonormal, det +1).")
     return r
+
+
+_EYE = np.eye(3)
+_ORTHONORMAL_TOLERANCE = 1e-6 + 1e-5 * _EYE  # np.allclose's atol + rtol * |I|
 
 
 def column_shift_rotation(shift: int, width: int) -> np.ndarray:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Query, Request
-from fastapi.responses import JSONResponse, Response
+from fastapi.responses import Response
 
 from service.api.resources import API_KEY, ResourcesDep
 from service.api.responses import (
@@ -85,7 +85,7 @@ async def pipeline(
             exr if inline else None,
         )
         if inline:
-            return JSONResponse(body.model_dump())
+            return Response(body.model_dump_json(), media_type="application/json")
         parts = [
             ("application/json", body.model_dump_json().encode()),
             (MEDIA_TYPES[image_format], aligned),

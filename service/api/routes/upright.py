@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Query, Request
-from fastapi.responses import JSONResponse, Response
+from fastapi.responses import Response
 
 from service.api.resources import API_KEY, ResourcesDep
 from service.api.responses import EXTENSIONS, MEDIA_TYPES, upright_response
@@ -49,7 +49,7 @@ async def upright(
         resources.metrics.record_inference(model, result.timings_ms["upright"] / 1000)
         body = upright_response(decoded, result, decode_ms)
         if output == "json":
-            return JSONResponse(body.model_dump())
+            return Response(body.model_dump_json(), media_type="application/json")
         aligned = resources.engine.align(decoded.image, result.vector)
         return Response(
             codecs.encode_image(aligned, EXTENSIONS[image_format]),
