@@ -20,6 +20,7 @@ from service.geometry.vanishing import (
     azimuth_sectors,
     detect_segments,
     distinct_lines,
+    line_image,
     manhattan_axes,
     manhattan_yaw,
     refine_upright,
@@ -526,8 +527,10 @@ def test_the_line_views_in_parts_give_the_segments_of_all_views_and_the_same_ans
     parts = [detect_segments(room, views=part) for part in LINE_VIEW_PARTS]
     assert all(0 < len(part) < len(whole) for part in parts)
     joined = LineSegments.concatenate(parts)
+    from_grey = detect_segments(line_image(room))  # what the engine passes to the parts
     for name in ("normals", "lengths", "midpoints"):
         np.testing.assert_array_equal(getattr(joined, name), getattr(whole, name))
+        np.testing.assert_array_equal(getattr(from_grey, name), getattr(whole, name))
     model, axis = shipped_vectorup(), shipped_axisup()
     alone = estimate_upright(room, model, axis)
     with ThreadPoolExecutor(max_workers=2) as pool:

@@ -94,7 +94,7 @@ def real_terms(
     for depth, (rotation, mirror) in zip(teacher, transforms, strict=True):
         target = resample.rotate_depth(np.ascontiguousarray(depth), rotation)
         targets.append(target[:, ::-1] if mirror else target)
-    target = torch.from_numpy(np.ascontiguousarray(np.stack(targets))[:, None]).to(device)
+    target = torch.from_numpy(np.stack(targets)[:, None]).to(device)
     consistency = scale_invariant_loss(log_moved, target)
     indoor = torch.from_numpy(real.indoor[index]).to(device)
     plane = plane_loss(log_upright[indoor]) if bool(indoor.any()) else log_depth.sum() * 0.0

@@ -52,7 +52,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import cv2
 import numpy as np
@@ -109,13 +109,10 @@ class LineSegments:
     @classmethod
     def concatenate(cls, parts: Sequence[LineSegments]) -> LineSegments:
         """The segments of ``parts``, in their order."""
-        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in _SEGMENT_FIELDS))
+        return cls(*(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(cls)))
 
     def __len__(self) -> int:
         return len(self.lengths)
-
-
-_SEGMENT_FIELDS = ("normals", "lengths", "midpoints")
 
 
 @dataclass(frozen=True)
@@ -184,9 +181,14 @@ def _view_maps(in_hw: tuple[int, int], size: int, fov_deg: float) -> list[tuple]
     return maps
 
 
-def _grey(image: np.ndarray) -> np.ndarray:
-    """uint8 grey panorama of at most ``MAX_HEIGHT`` rows (area interpolation when shrinking)."""
+def line_image(image: np.ndarray) -> np.ndarray:
+    """The uint8 grey panorama of at most ``MAX_HEIGHT`` rows that ``detect_segments`` samples
+    its views from (area interpolation when shrinking). One already so is returned as it is,
+    so that ``detect_segments(line_image(x))`` is ``detect_segments(x)``: a caller that runs
+    the detection in parts converts once."""
     resample.check_equirect(image)
+    if image.ndim == 2 and image.dtype == np.uint8 and image.shape[0] <= MAX_HEIGHT:
+        return image
     grey = cv2.cvtColor(pixels.to_rgb8(image), cv2.COLOR_RGB2GRAY)
     if grey.shape[0] > MAX_HEIGHT:
         grey = cv2.resize(grey, (2 * MAX_HEIGHT, MAX_HEIGHT), interpolation=cv2.INTER_AREA)
@@ -225,7 +227,7 @@ def detect_segments(
     ``views``: which of the ten views (``LineSegments.concatenate`` of the segments of
     consecutive slices is the segments of all of them, exactly).
     """
-    grey = _grey(image)
+    grey = line_image(image)
     padded = resample.pad_for_sampling(grey, 1)
     lsd = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD, 1.0)
     starts, ends = [np.zeros((0, 3))], [np.zeros((0, 3))]

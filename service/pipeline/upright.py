@@ -36,6 +36,7 @@ from service.geometry.vanishing import (
     LineSegments,
     Refinement,
     detect_segments,
+    line_image,
     refine_upright,
     room_axes,
 )
@@ -221,9 +222,10 @@ def estimate_upright(
     if axis_model is None:
         raise ValueError("the refinement needs an AxisUp model")
     rgb = pixels.to_rgb8(image)
+    grey = line_image(rgb)  # converted once for both parts
     found = None
     if line_pool is not None:
-        found = [line_pool.submit(detect_segments, rgb, views=part) for part in LINE_VIEW_PARTS]
+        found = [line_pool.submit(detect_segments, grey, views=part) for part in LINE_VIEW_PARTS]
     if model_input is None:
         model_input = model.model_input(image)  # resized once, for every model pass
     single = model.estimate(model_input, augment=False)
@@ -233,7 +235,7 @@ def estimate_upright(
     segments = (
         LineSegments.concatenate([part.result() for part in found])
         if found
-        else detect_segments(rgb)
+        else detect_segments(grey)
     )
     upright_ms, refine_ms = 0.0, 0.0
     for exact in (False, True) if augment else (False,):
