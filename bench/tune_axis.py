@@ -37,7 +37,7 @@ def main() -> None:
         "--views",
         type=AxisViews.parse,
         nargs="+",
-        default=[AxisViews.parse(text) for text in ("1", "2", "4", "8", "8:2:0.98")],
+        default=[AxisViews.parse(text) for text in ("1", "2", "4", "8", "8:1:0.98")],
         help="count or count:first:sure (AxisViews)",
     )
     parser.add_argument("--thresholds", type=float, nargs="+", default=[0.6, 0.8, 0.9, 0.95])
