@@ -19,8 +19,10 @@ ERROR_RESPONSES = {
 }
 
 
-def timed_decode(data: bytes, limits: DecodeLimits) -> tuple[DecodedImage, float]:
+def timed_decode(
+    data: bytes, limits: DecodeLimits, min_rows: int | None = None
+) -> tuple[DecodedImage, float]:
     """``decode_panorama`` and the milliseconds it took."""
     start = time.perf_counter()
-    decoded = decode_panorama(data, limits)
+    decoded = decode_panorama(data, limits, min_rows)
     return decoded, (time.perf_counter() - start) * 1000.0
