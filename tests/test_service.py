@@ -73,21 +73,6 @@ def test_upright_recovers_a_known_tilt(client, room, pitch_roll):
     assert (result.input.width, result.input.height) == (1024, 512)
 
 
-def test_a_large_jpeg_is_decoded_at_the_size_the_estimate_reads(client, room):
-    v = sphere.pitch_roll_to_vector(-30.0, 40.0)
-    tilted = resample.rotate(room, sphere.align_rotation(v).T)
-    body = codecs.encode_image(
-        cv2.resize(tilted, (2048, 1024), interpolation=cv2.INTER_CUBIC), ".jpg"
-    )
-    result = client.upright(body)
-    assert (result.input.width, result.input.height) == (2048, 1024)
-    assert result.input.notes == ["decoded at 1/2 scale (1024x512): all the answer needs"]
-    assert result.refined and sphere.angular_error_deg(np.array(result.upright), v) < 1.0
-    # the aligned image is the upload's own size: decoded whole
-    aligned = codecs.decode_image(client.aligned_image(body, image_format="jpeg"))
-    assert aligned.shape == (1024, 2048, 3)
-
-
 def test_a_panorama_without_lines_keeps_the_model_vector_and_says_why(client):
     clouds = cv2.GaussianBlur(np.random.default_rng(5).normal(128, 60, (512, 1024)), (0, 0), 6)
     image = np.repeat(np.clip(clouds, 0, 255).astype(np.uint8)[..., None], 3, axis=2)

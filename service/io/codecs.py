@@ -47,27 +47,6 @@ def decode_image(data: bytes) -> np.ndarray:
     return _bgr_to_rgb(image)
 
 
-_REDUCED_JPEG_FLAGS = {
-    2: cv2.IMREAD_REDUCED_COLOR_2,
-    4: cv2.IMREAD_REDUCED_COLOR_4,
-    8: cv2.IMREAD_REDUCED_COLOR_8,
-}
-JPEG_SCALES = tuple(_REDUCED_JPEG_FLAGS)
-"""The factors by which libjpeg decodes a JPEG smaller (DCT scaling, without the full image)."""
-
-
-def decode_jpeg_reduced(data: bytes, factor: int) -> np.ndarray:
-    """RGB uint8 of JPEG bytes decoded at 1/``factor`` of their stored size (``JPEG_SCALES``;
-    libjpeg's scaled inverse DCT: an area-like downscale at a fraction of the full decode's
-    cost); EXIF orientation not applied. ``ValueError`` when the bytes do not decode."""
-    buffer = np.frombuffer(data, dtype=np.uint8)
-    flags = _REDUCED_JPEG_FLAGS[factor] | cv2.IMREAD_IGNORE_ORIENTATION
-    image = cv2.imdecode(buffer, flags) if buffer.size else None
-    if image is None:
-        raise ValueError("the data is not a JPEG that OpenCV can decode")
-    return _bgr_to_rgb(image)
-
-
 def read_image(path: str | Path) -> np.ndarray:
     """Read an image file as RGB(A) or grey with its bit depth; ``ValueError`` if unreadable."""
     return decode_image(Path(path).read_bytes())

@@ -7,8 +7,7 @@ truncated, non-finite pixels). The byte size of an upload is the API's concern (
 while reading). Every accepted kind becomes grey or RGB, uint8 or uint16; what is changed is
 reported in ``notes``: alpha dropped, an EXIF orientation applied, the first of several frames
 used, float pixels converted to 16 bit (and clipped to 0..1), a one-pixel aspect fix by
-resizing, a JPEG decoded at a fraction of its size for a caller that needs no more
-(``min_rows``).
+resizing.
 """
 
 from __future__ import annotations
@@ -47,15 +46,13 @@ class DecodeLimits:
 @dataclass
 class DecodedImage:
     """A decoded H x 2H panorama (grey or RGB, uint8 or uint16) and what was done to it;
-    ``width`` x ``height`` is the upload's own size, as a viewer shows it; ``scale``: the
-    image is that size divided by it."""
+    ``width`` x ``height`` is the upload's own size, as a viewer shows it."""
 
     image: np.ndarray
     format: str
     width: int
     height: int
     notes: list[str] = field(default_factory=list)
-    scale: int = 1
 
 
 def oriented(image: np.ndarray, orientation: int) -> np.ndarray:
@@ -70,19 +67,8 @@ def oriented(image: np.ndarray, orientation: int) -> np.ndarray:
     return np.ascontiguousarray(image)
 
 
-def jpeg_scale(width: int, height: int, min_rows: int | None) -> int:
-    """The largest of ``codecs.JPEG_SCALES`` that divides an exactly 2:1 ``width`` x ``height``
-    and leaves at least ``min_rows`` rows; 1 where none does or ``min_rows`` is None."""
-    if min_rows is None or width != 2 * height:
-        return 1
-    fits = [f for f in codecs.JPEG_SCALES if height % f == 0 and height // f >= min_rows]
-    return max(fits, default=1)
-
-
-def decode_panorama(data: bytes, limits: DecodeLimits, min_rows: int | None = None) -> DecodedImage:
-    """Validate and decode an uploaded equirectangular panorama. ``min_rows``: the rows the
-    caller needs at least; a JPEG with more is decoded smaller by libjpeg (``jpeg_scale``,
-    said in ``notes``). None: at its own size."""
+def decode_panorama(data: bytes, limits: DecodeLimits) -> DecodedImage:
+    """Validate and decode an uploaded equirectangular panorama."""
     if not data:
         raise InputError("empty_upload", "the uploaded image is empty")
     header = read_header(data)
@@ -106,21 +92,16 @@ def decode_panorama(data: bytes, limits: DecodeLimits, min_rows: int | None = No
         )
     if header.format == "jpeg" and JPEG_END not in data[2:]:
         raise InputError("corrupt_image", "the JPEG data is truncated (no end marker)")
-    scale = jpeg_scale(width, height, min_rows) if header.format == "jpeg" else 1
     try:
-        image = codecs.decode_image(data) if scale == 1 else codecs.decode_jpeg_reduced(data, scale)
+        image = codecs.decode_image(data)
     except ValueError as exc:
         raise InputError("corrupt_image", "the image data could not be decoded") from exc
     notes = []
     if header.orientation != 1:
         image = oriented(image, header.orientation)
         notes.append(f"EXIF orientation {header.orientation} applied")
-    if image.shape[1] * scale != width or image.shape[0] * scale != height:
+    if image.shape[1] != width or image.shape[0] != height:
         raise InputError("corrupt_image", "decoded size differs from the header")
-    if scale > 1:
-        notes.append(
-            f"decoded at 1/{scale} scale ({image.shape[1]}x{image.shape[0]}): all the answer needs"
-        )
     if header.frames > 1:
         notes.append(f"the first of {header.frames} frames used")
     if image.ndim == 3 and image.shape[2] in (2, 4):
@@ -133,7 +114,7 @@ def decode_panorama(data: bytes, limits: DecodeLimits, min_rows: int | None = No
     if width != 2 * height:
         image = pixels.resize_image(image, (height, 2 * height))
         notes.append(f"resized from {width}x{height} to {2 * height}x{height} to be exactly 2:1")
-    return DecodedImage(image, header.format, width, height, notes, scale)
+    return DecodedImage(image, header.format, width, height, notes)
 
 
 def _float_to_16bit(image: np.ndarray, notes: list[str]) -> np.ndarray:

@@ -23,7 +23,7 @@ from service.inference.depth import DepthEstimator, DepthPrediction
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL, load_manifest
 from service.inference.upright import UprightEstimator
 from service.pipeline.depth import DEFAULT_THRESHOLD_DEG, PipelineResult, run_pipeline
-from service.pipeline.upright import ESTIMATE_ROWS, UprightResult, estimate_upright
+from service.pipeline.upright import UprightResult, estimate_upright
 
 UPRIGHT_CHOICES = ("vectorup", "anglesup")
 
@@ -126,12 +126,6 @@ class Engine:
         if choice not in self.upright:
             raise ValueError(f"model must be one of {sorted(self.upright)}. Got {choice!r}.")
         return self.upright[choice]
-
-    def upright_rows(self, options: UprightOptions | None = None) -> int:
-        """The most rows the estimate reads (``pipeline.upright.ESTIMATE_ROWS`` with the
-        lines, the model's input height without): a larger panorama may be decoded smaller."""
-        options = options or UprightOptions()
-        return ESTIMATE_ROWS if options.refine else self.estimator(options.model).input_hw[0]
 
     def estimate_upright(
         self,

@@ -32,7 +32,6 @@ import numpy as np
 
 from service.geometry import resample, sphere
 from service.geometry.vanishing import (
-    MAX_HEIGHT,
     MIN_MANHATTAN_DEG,
     LineSegments,
     Refinement,
@@ -55,8 +54,6 @@ from service.io import pixels
 WIDE_GATE_DEG = 45.0  # the search radius of ``find_vertical`` when the usual gate finds nothing
 SURE_PROBABILITY = 0.9  # AxisUp's choice below this probability is flagged (flipped_suspect)
 AXIS_VIEWS = AxisViews(8, 1, 0.98)  # one view, all 8 unless it is sure (bench.tune_axis)
-# the rows the estimate reads: the line detection's (``line_image``); the CNN's are fewer
-ESTIMATE_ROWS = MAX_HEIGHT
 # the line detection's ten views in two parts of about equal cost, one per line-pool thread
 LINE_VIEW_PARTS = (slice(0, 4), slice(4, 10))
 

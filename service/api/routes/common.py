@@ -19,10 +19,8 @@ ERROR_RESPONSES = {
 }
 
 
-def timed_decode(
-    data: bytes, limits: DecodeLimits, min_rows: int | None = None
-) -> tuple[DecodedImage, float]:
+def timed_decode(data: bytes, limits: DecodeLimits) -> tuple[DecodedImage, float]:
     """``decode_panorama`` and the milliseconds it took."""
     start = time.perf_counter()
-    decoded = decode_panorama(data, limits, min_rows)
+    decoded = decode_panorama(data, limits)
     return decoded, (time.perf_counter() - start) * 1000.0

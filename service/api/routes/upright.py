@@ -44,9 +44,7 @@ async def upright(
     options = UprightOptions(model, augment, refine)
 
     def work() -> Response:
-        # only the vector asked for: a large JPEG is decoded at the size the estimate reads
-        rows = resources.engine.upright_rows(options) if output == "json" else None
-        decoded, decode_ms = timed_decode(data, resources.settings.decode_limits(), rows)
+        decoded, decode_ms = timed_decode(data, resources.settings.decode_limits())
         result = resources.engine.estimate_upright(decoded.image, options)
         resources.metrics.record_inference(model, result.timings_ms["upright"] / 1000)
         body = upright_response(decoded, result, decode_ms)
