@@ -534,9 +534,25 @@ def test_the_line_views_in_parts_give_the_segments_of_all_views_and_the_same_ans
     model, axis = shipped_vectorup(), shipped_axisup()
     alone = estimate_upright(room, model, axis)
     with ThreadPoolExecutor(max_workers=2) as pool:
-        pooled = estimate_upright(room, model, axis, line_pool=pool)
+        pooled = estimate_upright(room, model, axis, pool=pool)
     np.testing.assert_array_equal(pooled.vector, alone.vector)
     assert pooled.confidence == alone.confidence
+
+
+def test_a_batch_of_views_in_two_halves_gives_the_whole_batch_and_the_same_answer():
+    model, axis = shipped_vectorup(), shipped_axisup()
+    inputs = np.random.default_rng(3).integers(0, 256, (16, *model.input_hw, 3), np.uint8)
+    clouds = cv2.GaussianBlur(np.random.default_rng(5).normal(128, 60, (256, 512)), (0, 0), 6)
+    line_free = np.repeat(np.clip(clouds, 0, 255).astype(np.uint8)[..., None], 3, axis=2)
+    alone = estimate_upright(line_free, model, axis)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for batch in (inputs, inputs[:7]):  # even and odd halves
+            np.testing.assert_allclose(model.predict(batch, pool), model.predict(batch), atol=1e-6)
+            np.testing.assert_allclose(axis.predict(batch, pool), axis.predict(batch), atol=1e-6)
+        pooled = estimate_upright(line_free, model, axis, pool=pool)
+    assert not pooled.refinement.refined  # the horizon views answered, in halves
+    assert sphere.angular_error_deg(pooled.vector, alone.vector) < 1e-4
+    assert pooled.confidence == pytest.approx(alone.confidence, abs=1e-6)
 
 
 def test_combined_confidence_counts_the_cnn_only_as_far_as_it_agrees():

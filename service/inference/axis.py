@@ -11,6 +11,7 @@ view's probabilities are permuted back to the input's axes and averaged.
 from __future__ import annotations
 
 import time
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -116,27 +117,32 @@ class AxisClassifier:
         """Any decoded panorama -> RGB uint8 at the model's input size (area downscale)."""
         return preprocess.model_input(image, self.input_hw)
 
-    def predict(self, inputs: np.ndarray) -> np.ndarray:
-        """(N, 6) probabilities for (N, H, W, 3) uint8 inputs already at the model's size."""
+    def predict(self, inputs: np.ndarray, pool: Executor | None = None) -> np.ndarray:
+        """(N, 6) probabilities for (N, H, W, 3) uint8 inputs already at the model's size
+        (``pool``: see ``run_single_output``)."""
         spec = self.manifest.input
         out = run_single_output(
-            self.session, self.manifest, preprocess.normalise(inputs, spec.mean, spec.std)
+            self.session, self.manifest, preprocess.normalise(inputs, spec.mean, spec.std), pool
         )
         return np.asarray(out, np.float64)
 
-    def decide(self, image: np.ndarray, views: AxisViews | None = None) -> AxisDecision:
+    def decide(
+        self, image: np.ndarray, views: AxisViews | None = None, pool: Executor | None = None
+    ) -> AxisDecision:
         """The signed axis of ``image``'s frame that points up (any size, 2:1): the mean of
-        its probabilities over the test-time ``views`` (default: all eight)."""
+        its probabilities over the test-time ``views`` (default: all eight; with a ``pool``
+        a batch of them runs in two halves at once)."""
         views = views or AxisViews()
         model_input = self.model_input(image)
         start = time.perf_counter()
         inputs, perms = exact_axis_views(model_input, views.count)
         per_view = np.zeros((len(inputs), 6))
         head = views.first if 0 < views.first < len(inputs) else len(inputs)
-        for k, p in zip(range(head), self.predict(inputs[:head]), strict=True):
+        for k, p in zip(range(head), self.predict(inputs[:head], pool), strict=True):
             per_view[k, perms[k]] = p
         if head < len(inputs) and per_view[:head].mean(axis=0).max() < views.sure:
-            for k, p in zip(range(head, len(inputs)), self.predict(inputs[head:]), strict=True):
+            rest = self.predict(inputs[head:], pool)
+            for k, p in zip(range(head, len(inputs)), rest, strict=True):
                 per_view[k, perms[k]] = p
             head = len(inputs)
         probabilities = per_view[:head].mean(axis=0)

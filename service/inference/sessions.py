@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from concurrent.futures import Executor
+
 import numpy as np
 import onnxruntime as ort
 
 from service.inference.manifest import ModelManifest
+
+MIN_SPLIT_BATCH = 4  # with a pool, a batch of at least this many images runs in two halves
 
 
 def create_session(manifest: ModelManifest, threads: int = 0) -> ort.InferenceSession:
@@ -37,8 +41,25 @@ def create_session(manifest: ModelManifest, threads: int = 0) -> ort.InferenceSe
 
 
 def run_single_output(
-    session: ort.InferenceSession, manifest: ModelManifest, batch: np.ndarray
+    session: ort.InferenceSession,
+    manifest: ModelManifest,
+    batch: np.ndarray,
+    pool: Executor | None = None,
 ) -> np.ndarray:
-    """Run the session on a float32 NCHW batch and return the manifest's named output."""
+    """Run the session on a float32 NCHW batch and return the manifest's named output.
+
+    With a ``pool``, a batch of at least ``MIN_SPLIT_BATCH`` images runs as two halves at once,
+    the second on a thread of the pool (ONNX Runtime releases the GIL), joined in order: each
+    image's output is computed on its own, so the result is the whole batch's
+    (``tests/test_refine.py``).
+    """
     output_name = manifest.output.get("name") or session.get_outputs()[0].name
-    return session.run([output_name], {manifest.input.name: batch})[0]
+
+    def run(part: np.ndarray) -> np.ndarray:
+        return session.run([output_name], {manifest.input.name: part})[0]
+
+    if pool is None or len(batch) < MIN_SPLIT_BATCH:
+        return run(batch)
+    half = len(batch) // 2
+    second = pool.submit(run, batch[half:])
+    return np.concatenate([run(batch[:half]), second.result()])

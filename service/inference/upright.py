@@ -14,6 +14,7 @@ Vectors are unit length in the frame of docs/conventions.md; angles in degrees.
 from __future__ import annotations
 
 import time
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -164,11 +165,12 @@ class UprightEstimator:
         """Any decoded panorama -> RGB uint8 at the model's input size (area downscale)."""
         return preprocess.model_input(image, self.input_hw)
 
-    def predict(self, inputs: np.ndarray) -> np.ndarray:
-        """Unit vectors (N, 3) for (N, H, W, 3) uint8 inputs already at the model's size."""
+    def predict(self, inputs: np.ndarray, pool: Executor | None = None) -> np.ndarray:
+        """Unit vectors (N, 3) for (N, H, W, 3) uint8 inputs already at the model's size
+        (``pool``: see ``run_single_output``)."""
         spec = self.manifest.input
         raw = run_single_output(
-            self.session, self.manifest, preprocess.normalise(inputs, spec.mean, spec.std)
+            self.session, self.manifest, preprocess.normalise(inputs, spec.mean, spec.std), pool
         ).astype(np.float64)
         if self.manifest.output["kind"] == "polar_azimuth_deg":
             raw = polar_azimuth_to_vector(raw)
@@ -180,10 +182,11 @@ class UprightEstimator:
         augment: bool = True,
         exact_views: bool = False,
         first: np.ndarray | None = None,
+        pool: Executor | None = None,
     ) -> UprightEstimate:
         """The up vector of a panorama (any size, 2:1); ``augment`` = TTA, the 16 horizon
         views around a first single-view estimate (17 passes) or around ``first`` (16), or
-        the 8 ``exact_views``."""
+        the 8 ``exact_views``; with a ``pool`` the views' batch runs in two halves at once."""
         model_input = self.model_input(image)
         start = time.perf_counter()
         if augment:
@@ -193,7 +196,7 @@ class UprightEstimator:
                 if first is None:
                     first = self.predict(model_input[None])[0]
                 views, back = horizon_views(model_input, first)
-            vectors = np.einsum("kij,kj->ki", back, self.predict(views))
+            vectors = np.einsum("kij,kj->ki", back, self.predict(views, pool))
             vector, spread, flipped = combine_views(vectors)
         else:
             vectors = self.predict(model_input[None])

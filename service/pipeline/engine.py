@@ -91,7 +91,9 @@ class Engine:
         self.calibration = calibration
         self.depth = depth
         self.image_threads = image_threads
-        self._line_pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="upright360-lines")
+        # two helper threads for the work inside one request: the line detection's parts, the
+        # halves of a batch of CNN views
+        self._helpers = ThreadPoolExecutor(max_workers=2, thread_name_prefix="upright360-help")
 
     @classmethod
     def load(
@@ -143,7 +145,7 @@ class Engine:
             options.augment,
             options.refine,
             model_input=model_input,
-            line_pool=self._line_pool,
+            pool=self._helpers,
             calibration=self.calibration,
         )
 
@@ -202,7 +204,7 @@ class Engine:
 
     def close(self) -> None:
         """End the engine's threads (waits for work in progress)."""
-        self._line_pool.shutdown(wait=True)
+        self._helpers.shutdown(wait=True)
 
     def _depth_model(self) -> DepthEstimator:
         if self.depth is None:

@@ -54,7 +54,7 @@ from service.io import pixels
 WIDE_GATE_DEG = 45.0  # the search radius of ``find_vertical`` when the usual gate finds nothing
 SURE_PROBABILITY = 0.9  # AxisUp's choice below this probability is flagged (flipped_suspect)
 AXIS_VIEWS = AxisViews(8, 1, 0.98)  # one view, all 8 unless it is sure (bench.tune_axis)
-# the line detection's ten views in two parts of about equal cost, one per line-pool thread
+# the line detection's ten views in two parts of about equal cost, one per helper thread
 LINE_VIEW_PARTS = (slice(0, 4), slice(4, 10))
 
 
@@ -111,12 +111,13 @@ def choose_axis(
     axes: list[np.ndarray],
     axis_model: AxisClassifier,
     views: AxisViews = AXIS_VIEWS,
+    pool: Executor | None = None,
 ) -> tuple[np.ndarray, AxisDecision]:
     """The signed frame axis that AxisUp sees pointing up, as a unit vector in the input's
     frame, and its decision over ``views`` test-time views. ``axis_input``: the panorama at
-    AxisUp's input size."""
+    AxisUp's input size; ``pool``: for the views' batch (``AxisClassifier.decide``)."""
     rotation = frame_rotation(axes)
-    decision = axis_model.decide(resample.rotate(axis_input, rotation), views)
+    decision = axis_model.decide(resample.rotate(axis_input, rotation), views, pool)
     return rotation.T @ decision.direction, decision
 
 
@@ -146,6 +147,7 @@ def refine_estimate(
     axis_model: AxisClassifier,
     axis_input: np.ndarray,
     axis_views: AxisViews = AXIS_VIEWS,
+    pool: Executor | None = None,
 ) -> tuple[Refinement, AxisDecision | None]:
     """The CNN's vector ``v0`` made exact by the lines, its axis and sign chosen by AxisUp.
 
@@ -160,7 +162,7 @@ def refine_estimate(
         return found, None
     vertical = found.vector
     axes = room_axes(segments, vertical) if found.manhattan_deg >= MIN_MANHATTAN_DEG else None
-    up, decision = choose_axis(axis_input, axes or [vertical], axis_model, axis_views)
+    up, decision = choose_axis(axis_input, axes or [vertical], axis_model, axis_views, pool)
     said = f"AxisUp: {decision.probability:.2f}"
     if sphere.angular_error_deg(up, vertical) < 1.0 and found.refined:
         return replace(found, reason=f"{found.reason}; {said}"), decision
@@ -189,7 +191,7 @@ def estimate_upright(
     augment: bool = True,
     refine: bool = True,
     model_input: np.ndarray | None = None,
-    line_pool: Executor | None = None,
+    pool: Executor | None = None,
     calibration: ConfidenceCalibration | None = None,
     axis_views: AxisViews = AXIS_VIEWS,
 ) -> UprightResult:
@@ -201,15 +203,16 @@ def estimate_upright(
     The lines search around the CNN's single view, and again around its exact views (with
     ``augment``) where they find nothing there. Where neither finds a vertical, the horizon
     views answer and AxisUp checks them. The line segments do not depend on the CNN's
-    answer: with a ``line_pool`` they are detected on its threads (``LINE_VIEW_PARTS``) while
-    the CNN runs.
+    answer: with a ``pool`` (two threads) they are detected on its threads
+    (``LINE_VIEW_PARTS``) while the CNN runs, and the CNN's and AxisUp's batches of views run
+    in two halves at once, the second on one of them.
     ``model_input``: ``image`` at the model's input size, if the caller has it already (AxisUp
     shares it when its size is the same).
     """
     if not refine:
         if model_input is None:
             model_input = model.model_input(image)
-        estimate = model.estimate(model_input, augment=augment)
+        estimate = model.estimate(model_input, augment=augment, pool=pool)
         timings = {"upright": estimate.inference_ms, "refine": 0.0}
         return UprightResult(
             estimate.vector,
@@ -224,8 +227,8 @@ def estimate_upright(
     rgb = pixels.to_rgb8(image)
     grey = line_image(rgb)  # converted once for both parts
     found = None
-    if line_pool is not None:
-        found = [line_pool.submit(detect_segments, grey, views=part) for part in LINE_VIEW_PARTS]
+    if pool is not None:
+        found = [pool.submit(detect_segments, grey, views=part) for part in LINE_VIEW_PARTS]
     if model_input is None:
         model_input = model.model_input(image)  # resized once, for every model pass
     single = model.estimate(model_input, augment=False)
@@ -240,11 +243,11 @@ def estimate_upright(
     upright_ms, refine_ms = 0.0, 0.0
     for exact in (False, True) if augment else (False,):
         # the single view first; the exact views, less often far off, only if it found nothing
-        prior = model.estimate(model_input, exact_views=True) if exact else single
+        prior = model.estimate(model_input, exact_views=True, pool=pool) if exact else single
         upright_ms += prior.inference_ms
         start = time.perf_counter()
         refinement, decision = refine_estimate(
-            prior.vector, segments, axis_model, axis_input, axis_views
+            prior.vector, segments, axis_model, axis_input, axis_views, pool
         )
         refine_ms += (time.perf_counter() - start) * 1000.0
         if refinement.refined:
@@ -266,15 +269,15 @@ def estimate_upright(
         )
     answer = prior
     if augment:
-        answer = model.estimate(model_input, first=single.vector)
+        answer = model.estimate(model_input, first=single.vector, pool=pool)
         upright_ms += answer.inference_ms
-    up, decision = choose_axis(axis_input, [answer.vector], axis_model, axis_views)
+    up, decision = choose_axis(axis_input, [answer.vector], axis_model, axis_views, pool)
     upright_ms += decision.inference_ms
     vector = answer.vector
     if decision.axis == DOWN_AXIS:  # AxisUp sees the CNN's answer upside down
         vector = -answer.vector
     elif decision.axis != UP_AXIS and augment:  # on its side: horizon views from its axis
-        answer = model.estimate(model_input, first=up)
+        answer = model.estimate(model_input, first=up, pool=pool)
         upright_ms += answer.inference_ms
         vector = answer.vector
     raw = None if answer.confidence is None else answer.confidence * decision.probability
