@@ -47,13 +47,14 @@ def test_the_first_views_are_identity_and_mirror():
     assert list(axis_permutation(sphere.MIRROR)) == [0, 1, 3, 2, 4, 5]
 
 
-def test_the_early_exit_answers_with_the_first_views_only_when_they_are_sure():
+@pytest.mark.parametrize("first", [1, 2])  # the service's first view alone, or two
+def test_the_early_exit_answers_with_the_first_views_only_when_they_are_sure(first):
     axis = AxisClassifier.from_models_dir(MODELS, threads=1)
     image = generate(12, height=128, kind="indoor").rgb
-    two, eight = axis.decide(image, AxisViews(2)), axis.decide(image, AxisViews(8))
-    assert not np.allclose(two.probabilities, eight.probabilities)
-    early = axis.decide(image, AxisViews(8, first=2, sure=0.0))  # always sure enough
-    np.testing.assert_allclose(early.probabilities, two.probabilities, atol=1e-6)
-    never = axis.decide(image, AxisViews(8, first=2, sure=1.01))  # never sure enough
+    head, eight = axis.decide(image, AxisViews(first)), axis.decide(image, AxisViews(8))
+    assert not np.allclose(head.probabilities, eight.probabilities)
+    early = axis.decide(image, AxisViews(8, first=first, sure=0.0))  # always sure enough
+    np.testing.assert_allclose(early.probabilities, head.probabilities, atol=1e-6)
+    never = axis.decide(image, AxisViews(8, first=first, sure=1.01))  # never sure enough
     np.testing.assert_allclose(never.probabilities, eight.probabilities, atol=1e-6)
     assert np.isclose(eight.probabilities.sum(), 1.0)
