@@ -167,6 +167,10 @@ def angular_error_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray | float:
     return float(angle) if np.ndim(angle) == 0 else angle
 
 
+_EYE = np.eye(3)
+_ORTHONORMAL_TOLERANCE = 1e-6 + 1e-5 * _EYE  # np.allclose's atol + rtol * |I|
+
+
 def check_rotation(rotation: np.ndarray) -> np.ndarray:
     """``rotation`` as a float64 3x3 array; ``ValueError`` unless it is a proper rotation."""
     r = np.asarray(rotation, dtype=np.float64)
@@ -178,10 +182,6 @@ def check_rotation(rotation: np.ndarray) -> np.ndarray:
     if not orthonormal or a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) < 0:
         raise ValueError("rotation must be a proper rotation matrix (orthonormal, det +1).")
     return r
-
-
-_EYE = np.eye(3)
-_ORTHONORMAL_TOLERANCE = 1e-6 + 1e-5 * _EYE  # np.allclose's atol + rtol * |I|
 
 
 def column_shift_rotation(shift: int, width: int) -> np.ndarray:

@@ -74,8 +74,9 @@ class Engine:
     for the refinement), an optional depth model, the confidence calibration (loaded from
     ``confidence.json`` beside the models when there is one), and the threads they use.
 
-    ``image_threads``: threads of one full-size resampling (0: all cores). The line segments
-    are detected on the engine's own two threads while the CNN runs. ``close`` ends them.
+    ``image_threads``: threads of one full-size resampling (0: all cores). The engine's two
+    helper threads detect a request's line segments while the CNN runs, and run the second half
+    of its batches of views. ``close`` ends them.
     """
 
     def __init__(

@@ -230,7 +230,7 @@ def estimate_upright(
     if pool is not None:
         found = [pool.submit(detect_segments, grey, views=part) for part in LINE_VIEW_PARTS]
     if model_input is None:
-        model_input = model.model_input(image)  # resized once, for every model pass
+        model_input = model.model_input(rgb)  # resized once, for every model pass
     single = model.estimate(model_input, augment=False)
     axis_input = (
         model_input if axis_model.input_hw == model.input_hw else axis_model.model_input(rgb)
