@@ -108,11 +108,11 @@ def test_rotation_consistency_term_is_small_for_a_pixelwise_model_and_large_for_
     from training.depth_real_terms import RealPanoramas, real_terms
 
     class PixelDepth(torch.nn.Module):
-        def log_depth(self, x: torch.Tensor) -> torch.Tensor:
+        def log_depth(self, x: torch.Tensor, encoder_grad: bool = True) -> torch.Tensor:
             return 0.5 * x.mean(dim=1, keepdim=True)
 
     class GridDepth(torch.nn.Module):
-        def log_depth(self, x: torch.Tensor) -> torch.Tensor:
+        def log_depth(self, x: torch.Tensor, encoder_grad: bool = True) -> torch.Tensor:
             ramp = torch.linspace(0.0, 2.0, x.shape[3])
             return ramp.expand(x.shape[0], 1, x.shape[2], x.shape[3]) + 0.0 * x[:, :1]
 
@@ -124,3 +124,25 @@ def test_rotation_consistency_term_is_small_for_a_pixelwise_model_and_large_for_
 
     pixel, grid = terms(PixelDepth()), terms(GridDepth())
     assert max(pixel) < 0.2 * min(grid)
+
+
+@pytest.mark.parametrize("decoder_only", [False, True])
+def test_real_terms_reach_the_encoder_unless_decoder_only(room, decoder_only):
+    """With ``decoder_only`` the real-panorama terms leave every encoder weight without a
+    gradient and still train the decoder; without it they reach the encoder's trainable
+    blocks."""
+    torch = pytest.importorskip("torch")
+    from training.depth_model import DepthNet
+    from training.depth_real_terms import RealPanoramas, real_terms
+
+    torch.manual_seed(0)
+    model = DepthNet().train()
+    real = RealPanoramas(np.stack([room.rgb, room.rgb[:, ::-1]]), np.array([True, True]))
+    consistency, plane = real_terms(
+        model, real, np.random.default_rng(0), 2, 10.0, "cpu", decoder_only=decoder_only
+    )
+    (consistency + plane).backward()
+    encoder = [p.grad for p in model.encoder.parameters() if p.requires_grad]
+    reached = any(g is not None and float(g.abs().sum()) > 0 for g in encoder)
+    assert reached is not decoder_only
+    assert float(model.head.weight.grad.abs().sum()) > 0

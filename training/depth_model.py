@@ -64,9 +64,12 @@ class DepthNet(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return torch.exp(self.log_depth(x))
 
-    def log_depth(self, x: torch.Tensor) -> torch.Tensor:
+    def log_depth(self, x: torch.Tensor, encoder_grad: bool = True) -> torch.Tensor:
+        """Log-depth (N, 1, H, W); ``encoder_grad`` False: the encoder runs without gradient
+        (a loss on the result trains the decoder only)."""
         padded = torch.cat([x[..., -SEAM_PAD:], x, x[..., :SEAM_PAD]], dim=3)
-        features = self.encoder(padded)
+        with torch.set_grad_enabled(torch.is_grad_enabled() and encoder_grad):
+            features = self.encoder(padded)
         strides = (2, 4, 8, 16, 32)
         f2, f4, f8, f16, f32 = (
             f[..., SEAM_PAD // s : f.shape[3] - SEAM_PAD // s]

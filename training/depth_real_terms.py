@@ -69,9 +69,11 @@ def real_terms(
     batch_size: int,
     max_tilt_deg: float,
     device: str,
+    decoder_only: bool = False,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(rotation consistency, plane loss) on ``batch_size`` real panoramas with a random yaw
-    and mirror; the plane loss is 0 when the batch holds no indoor panorama."""
+    and mirror; the plane loss is 0 when the batch holds no indoor panorama. ``decoder_only``:
+    the encoder sees the real panoramas without gradient, so the terms train the decoder."""
     index = rng.choice(len(real), batch_size, replace=False)
     upright, moved, transforms = [], [], []
     for i in index:
@@ -87,7 +89,7 @@ def real_terms(
         moved.append(np.ascontiguousarray(turned[:, ::-1]) if mirror else turned)
         transforms.append((rotation, mirror))
     x = torch.from_numpy(preprocess.normalise(np.stack(upright + moved))).to(device)
-    log_depth = model.log_depth(x)
+    log_depth = model.log_depth(x, encoder_grad=not decoder_only)
     log_upright, log_moved = log_depth[:batch_size], log_depth[batch_size:]
     teacher = torch.exp(log_upright.detach())[:, 0].cpu().numpy()
     targets = []

@@ -89,7 +89,13 @@ def run(args: argparse.Namespace) -> int:
         loss = scale_invariant_loss(log_depth, target) + 0.5 * gradient_loss(log_depth, target)
         if real is not None:
             consistency, plane = real_terms(
-                model, real, rng, args.real_batch, args.tilt_max_deg, args.device
+                model,
+                real,
+                rng,
+                args.real_batch,
+                args.tilt_max_deg,
+                args.device,
+                decoder_only=args.real_decoder_only,
             )
             loss = loss + args.consistency_weight * consistency + args.plane_weight * plane
         return loss, len(x)

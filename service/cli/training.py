@@ -99,6 +99,11 @@ def add_train_depth(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--real-batch", type=int, default=2, help="real panoramas per step")
     p.add_argument("--consistency-weight", type=float, default=0.5)
     p.add_argument("--plane-weight", type=float, default=0.5)
+    p.add_argument(
+        "--real-decoder-only",
+        action="store_true",
+        help="the real-panorama terms train the decoder only (no gradient into the encoder)",
+    )
     p.add_argument("--batch-size", type=int, default=8)
     p.add_argument("--epoch-samples", type=int, default=1000, help="samples between validations")
     p.add_argument("--max-samples", type=int, default=30000)
