@@ -56,8 +56,8 @@ class Checkpoints:
             "args": args,
         }
         if improved:
-            _save_whole(checkpoint, self.best)
-        _save_whole(checkpoint, self.last)
+            save_whole(checkpoint, self.best)
+        save_whole(checkpoint, self.last)
 
     def load_best(self, model: torch.nn.Module) -> None:
         model.load_state_dict(
@@ -65,7 +65,7 @@ class Checkpoints:
         )
 
 
-def _save_whole(checkpoint: dict, path: Path) -> None:
+def save_whole(checkpoint: dict, path: Path) -> None:
     """Write ``path`` whole (``service.io.files``): a run killed while saving keeps the
     previous checkpoint."""
     buffer = io.BytesIO()

@@ -96,7 +96,8 @@ def export_depth(
     ``scale``: the manifest's factor from the network's output to metres. ``val_metrics``
     (``depth_metrics``, with ``scale`` applied) are the exported model's validation figures:
     ``metric`` is true only when its Abs Rel as it came is within ``METRIC_SCALE_RATIO`` of the
-    median-scaled one. ``state["exported"]`` says which checkpoint it is (best or last)."""
+    median-scaled one. ``state["exported"]`` says which checkpoint it is (best or last), and
+    ``state["combined_from"]`` (``training.weight_average``) the checkpoints it averages."""
     unscaled, scaled = val_metrics["abs_rel_unscaled"], val_metrics["abs_rel"]
     metric = unscaled <= METRIC_SCALE_RATIO * scaled
     unit = "metres along the ray" if metric else "relative distance along the ray (about metres)"
@@ -122,6 +123,7 @@ def export_depth(
                 "exported": state.get("exported", "best"),
                 "val_abs_rel": scaled,
                 "val_abs_rel_unscaled": unscaled,
+                **({"combined_from": state["combined_from"]} if "combined_from" in state else {}),
             },
         },
     )

@@ -183,6 +183,29 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     return _training("calibrate").run(args)
 
 
+def add_average_checkpoints(sub: argparse._SubParsersAction) -> None:
+    """Register ``average-checkpoints``."""
+    p = sub.add_parser(
+        "average-checkpoints",
+        help="combine fine-tunes of one checkpoint: base + sum w (branch - base) (train extra)",
+    )
+    p.add_argument("out", help="checkpoint to write (e.g. WORKDIR/last.pt, then train-depth)")
+    p.add_argument("--base", required=True, help="the checkpoint every branch started from")
+    p.add_argument(
+        "--add",
+        nargs=2,
+        action="append",
+        required=True,
+        metavar=("CHECKPOINT", "WEIGHT"),
+        help="a branch and its weight w (repeat)",
+    )
+    p.set_defaults(func=_run_average)
+
+
+def _run_average(args: argparse.Namespace) -> int:
+    return _training("weight_average").run(args)
+
+
 def _training(module: str):
     """``training.<module>``, or a clear error where the training code is not installed."""
     try:
@@ -200,3 +223,4 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     add_train_depth(sub)
     add_quantize_upright(sub)
     add_calibrate_confidence(sub)
+    add_average_checkpoints(sub)
