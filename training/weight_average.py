@@ -1,7 +1,7 @@
 """``upright360 average-checkpoints``: one checkpoint from several fine-tunes of a common one.
 
-The weights written are ``base + sum_i w_i * (branch_i - base)`` (task arithmetic; with
-weights that sum to 1 and include the base, a weighted average of the models, a "model soup").
+The weights written are ``base + sum_i w_i * (branch_i - base)`` (task arithmetic; with every
+w_i = 1 / (n + 1) for n branches, the mean of the base and the branches, a "model soup").
 Every floating-point tensor of the model is combined; integer buffers (batch-norm batch
 counts) come from the base. The rest of the base checkpoint (optimizer, scheduler, random
 state, training state) is kept, so ``train-depth`` in a workdir holding the result as
