@@ -46,21 +46,18 @@ def combine(
 def run(args: argparse.Namespace) -> int:
     """Write ``args.out``: the base checkpoint with its model weights combined."""
     try:
-        weights = [float(weight) for _, weight in args.add]
+        adds = [(path, float(weight)) for path, weight in args.add]
     except ValueError as exc:
         raise ValueError(f"--add CHECKPOINT WEIGHT: the weight must be a number ({exc})") from exc
     checkpoint = torch.load(args.base, map_location="cpu", weights_only=False)
     branches = [
         (torch.load(path, map_location="cpu", weights_only=False)["model"], weight)
-        for (path, _), weight in zip(args.add, weights, strict=True)
+        for path, weight in adds
     ]
     checkpoint["model"] = combine(checkpoint["model"], branches)
     checkpoint["state"] = {
         **checkpoint["state"],
-        "combined_from": {
-            "base": str(args.base),
-            "add": [[p, w] for (p, _), w in zip(args.add, weights, strict=True)],
-        },
+        "combined_from": {"base": str(args.base), "add": [list(add) for add in adds]},
     }
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
