@@ -100,6 +100,27 @@ def test_plane_loss_of_the_training_terms_is_zero_on_planes():
     assert float(plane_loss(torch.full_like(log_planes, 1.0))) > 0.03
 
 
+def test_trimmed_plane_loss_leaves_furniture_alone_and_pulls_the_floor():
+    """A box on the floor (0.4 closer in log depth) gets the plain term's full gradient and no
+    gradient from the trimmed term; floor pixels slightly off the plane get both."""
+    torch = pytest.importorskip("torch")
+    from training.depth_real_terms import plane_loss
+
+    lat = sphere.latitudes(128)[:, None] * np.ones((1, 256))
+    log_floor = np.log(1.4 / np.maximum(np.abs(np.sin(lat)), 1e-3))
+    noise = np.random.default_rng(0).normal(0.0, 0.02, lat.shape)
+    box = (lat < np.radians(-55)) & (lat > np.radians(-75)) & (np.arange(256) < 40)
+    log_depth = log_floor + noise - 0.4 * box
+    floor = (lat < np.radians(-50)) & (lat > np.radians(-80)) & ~box
+    for trim, box_moves in ((0.0, True), (0.1, False)):
+        x = torch.tensor(log_depth[None, None], dtype=torch.float32, requires_grad=True)
+        plane_loss(x, trim).backward()
+        grad = x.grad[0, 0].numpy()
+        assert (np.abs(grad[box]) > 0).all() == box_moves
+        assert (np.abs(grad[box]) > 0).any() == box_moves
+        assert (np.abs(grad[floor]) > 0).mean() > 0.99
+
+
 def test_rotation_consistency_term_is_small_for_a_pixelwise_model_and_large_for_a_fixed_one(room):
     """A depth that follows the pixels (log depth = a function of the colour) moves with
     every yaw, tilt and mirror, so its consistency term is near zero; a depth fixed to the

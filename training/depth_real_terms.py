@@ -7,7 +7,9 @@
   panorama, it must do to the depth (the transforms of ``depth_real.rotation_consistency``).
 - **Planes**: in indoor panoramas, ``log(d sin|lat|)`` in the floor and ceiling bands of
   ``service.evaluation.depth_real`` should be one constant each: the mean absolute deviation
-  from its median (robust to furniture and lamps).
+  from its median, each pixel's deviation clamped at ``trim`` (log units) when it is above 0,
+  so that furniture, lamps and walls in the band are left alone and only pixels near the plane
+  are pulled.
 
 Only the ``fit`` part of the training split is used (``datasets.selection_fold``), so that the
 selection fold and the validation split measure these terms on panoramas they never saw.
@@ -49,8 +51,9 @@ def load_real(data_dirs: list[str | Path], height: int) -> RealPanoramas:
     return RealPanoramas(np.stack(rgb), np.array([p.kind == "indoor" for p in fit]))
 
 
-def plane_loss(log_depth: torch.Tensor) -> torch.Tensor:
-    """Mean |log(d sin|lat|) - its median| in the floor and ceiling bands, (N, 1, H, W) input."""
+def plane_loss(log_depth: torch.Tensor, trim: float = 0.0) -> torch.Tensor:
+    """Mean |log(d sin|lat|) - its median| in the floor and ceiling bands, (N, 1, H, W) input;
+    ``trim`` > 0 clamps each deviation there (no gradient beyond it)."""
     terms = []
     for band in (FLOOR_LAT_DEG, CEILING_LAT_DEG):
         rows, log_sin = latitude_band(log_depth.shape[2], band)
@@ -58,7 +61,8 @@ def plane_loss(log_depth: torch.Tensor) -> torch.Tensor:
         log_h = log_depth[:, 0, torch.from_numpy(rows)] + log_sin[:, None]
         flat = log_h.flatten(1)
         median = flat.detach().median(dim=1, keepdim=True).values
-        terms.append((flat - median).abs().mean())
+        deviation = (flat - median).abs()
+        terms.append((deviation.clamp(max=trim) if trim > 0 else deviation).mean())
     return torch.stack(terms).mean()
 
 
@@ -70,10 +74,12 @@ def real_terms(
     max_tilt_deg: float,
     device: str,
     decoder_only: bool = False,
+    plane_trim: float = 0.0,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(rotation consistency, plane loss) on ``batch_size`` real panoramas with a random yaw
     and mirror; the plane loss is 0 when the batch holds no indoor panorama. ``decoder_only``:
-    the encoder sees the real panoramas without gradient, so the terms train the decoder."""
+    the encoder sees the real panoramas without gradient, so the terms train the decoder;
+    ``plane_trim``: see ``plane_loss``."""
     index = rng.choice(len(real), batch_size, replace=False)
     upright, moved, transforms = [], [], []
     for i in index:
@@ -99,5 +105,8 @@ def real_terms(
     target = torch.from_numpy(np.stack(targets)[:, None]).to(device)
     consistency = scale_invariant_loss(log_moved, target)
     indoor = torch.from_numpy(real.indoor[index]).to(device)
-    plane = plane_loss(log_upright[indoor]) if bool(indoor.any()) else log_depth.sum() * 0.0
+    if bool(indoor.any()):
+        plane = plane_loss(log_upright[indoor], plane_trim)
+    else:
+        plane = log_depth.sum() * 0.0
     return consistency, plane

@@ -96,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
                 args.tilt_max_deg,
                 args.device,
                 decoder_only=args.real_decoder_only,
+                plane_trim=args.plane_trim,
             )
             loss = loss + args.consistency_weight * consistency + args.plane_weight * plane
         return loss, len(x)

@@ -100,6 +100,12 @@ def add_train_depth(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--consistency-weight", type=float, default=0.5)
     p.add_argument("--plane-weight", type=float, default=0.5)
     p.add_argument(
+        "--plane-trim",
+        type=float,
+        default=0.0,
+        help="clamp each pixel's plane deviation at this (log units; 0: no clamp)",
+    )
+    p.add_argument(
         "--real-decoder-only",
         action="store_true",
         help="the real-panorama terms train the decoder only (no gradient into the encoder)",
