@@ -16,7 +16,8 @@
 The floors (``floor_parts``, measured in this process before the server starts, one thread):
 /upright's is the JPEG decode plus one batch-1 forward of the served upright model;
 /pipeline's adds one depth forward and two remaps of the input's size. Each p50 is printed as
-a ratio to its floor.
+a ratio to its floor, /pipeline's also to the floor with every forward of the depth model's
+test-time views (4 views run as two halves on two cores: two forwards' time).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from service.evaluation import poses
 from service.geometry import resample, sphere
 from service.inference import preprocess
 from service.inference.depth import DepthEstimator
+from service.inference.sessions import MIN_SPLIT_BATCH
 from service.inference.upright import UprightEstimator
 from service.io import codecs
 from service.synthetic import describe, generate, render
@@ -71,8 +73,9 @@ def photo_jpeg(path: str, pitch_roll: tuple[float, float] = (20.0, 30.0)) -> byt
 
 def floor_parts(body: bytes, repeats: int = 15) -> dict[str, float]:
     """What a request must cost at least, single-threaded, medians in ms: the JPEG decode,
-    one batch-1 forward of the served upright model, one of the depth model, one remap of the
-    decoded image (2048x1024) on a precomputed map."""
+    one batch-1 forward of the served upright model, one of the depth model and those of its
+    test-time views (``depth_rounds``), one remap of the decoded image (2048x1024) on a
+    precomputed map."""
     cv2.setNumThreads(1)
     settings = Settings()
     image = codecs.decode_image(body)
@@ -83,14 +86,20 @@ def floor_parts(body: bytes, repeats: int = 15) -> dict[str, float]:
     depth_input = preprocess.normalise(depth.model_input(image), spec.mean, spec.std)
     rotation = sphere.align_rotation(sphere.pitch_roll_to_vector(20.0, 30.0))
     maps = resample.sampling_map(rotation, image.shape[:2], image.shape[:2])
+    forward = median_ms(lambda: depth.session.run(None, {spec.name: depth_input}), repeats)
     return {
         "decode": median_ms(lambda: codecs.decode_image(body), repeats),
         "upright forward": median_ms(lambda: upright.predict(small[None]), repeats),
-        "depth forward": median_ms(
-            lambda: depth.session.run(None, {spec.name: depth_input}), repeats
-        ),
+        "depth forward": forward,
+        "depth forwards of its views": depth_rounds(depth.views) * forward,
         "remap": median_ms(lambda: cv2.remap(image, *maps, cv2.INTER_LINEAR), repeats),
     }
+
+
+def depth_rounds(views: int) -> int:
+    """Forwards one after the other for the depth model's views: ``run_single_output`` splits
+    a batch of at least ``MIN_SPLIT_BATCH`` into two halves at once."""
+    return views if views < MIN_SPLIT_BATCH else -(-views // 2)
 
 
 def cpu_seconds(pid: int) -> float:
@@ -187,6 +196,7 @@ def main() -> None:
     print("floors, one thread: " + ", ".join(f"{k} {v:.1f} ms" for k, v in parts.items()))
     upright_floor = parts["decode"] + parts["upright forward"]
     pipeline_floor = upright_floor + parts["depth forward"] + 2 * parts["remap"]
+    views_floor = pipeline_floor - parts["depth forward"] + parts["depth forwards of its views"]
     env = {"UPRIGHT360_MODELS_DIR": str(ROOT / "models")}
     with running_server(env) as (url, pid):
         up = latencies(url, "/upright", body, args.requests)
@@ -201,7 +211,8 @@ def main() -> None:
         p50 = statistics.median(pipe)
         print(
             f"/pipeline 2048x1024 JPEG, 1 client: p50 {p50:7.1f} ms  "
-            f"p90 {np.percentile(pipe, 90):7.1f} ms  ({p50 / pipeline_floor:.2f}x its floor)"
+            f"p90 {np.percentile(pipe, 90):7.1f} ms  ({p50 / pipeline_floor:.2f}x its floor, "
+            f"{p50 / views_floor:.2f}x with the views' depth forwards)"
         )
         if args.baseline_checkout:
             baseline_env = {"UPRIGHT360_MODELS_DIR": str(args.baseline_checkout / "models")}

@@ -11,11 +11,16 @@ import onnx
 import pytest
 from onnx import TensorProto, helper
 
+from service import synthetic
+from service.api.metrics import Metrics
+from service.api.resources import load_resources
+from service.api.settings import Settings
 from service.evaluation.depth_metrics import global_scale, image_metrics
 from service.geometry import resample, sphere
-from service.inference.depth import DepthEstimator, DepthPrediction
+from service.inference.depth import DepthEstimator, DepthPrediction, merge_views, view_images
 from service.inference.manifest import load_manifest
 from service.pipeline.depth import run_pipeline
+from tests.conftest import MODELS
 
 
 def tiny_inverse_depth_model(folder: Path, kind: str, scale: float, hw=(32, 64)) -> Path:
@@ -81,12 +86,58 @@ def test_wrong_manifests_are_refused(tmp_path):
     path.write_text(json.dumps(data))
     with pytest.raises(ValueError, match="output kind"):
         DepthEstimator(load_manifest(path))
+    data["output"].update(kind="inverse_depth", views=3)
+    path.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="views"):
+        DepthEstimator(load_manifest(path))
     data["task"] = "upright"
     path.write_text(json.dumps(data))
     with pytest.raises(ValueError, match="task"):
         DepthEstimator(load_manifest(path))
     with pytest.raises(ValueError, match="not found"):
         load_manifest(tmp_path / "missing.json")
+
+
+@pytest.mark.parametrize("views", [1, 2, 4])
+def test_each_view_is_mapped_back_to_the_panorama(views):
+    """A 'model' that answers a view's first channel: every view merged back is the input."""
+    image = np.random.default_rng(views).integers(1, 256, (16, 32, 3)).astype(np.uint8)
+    answers = view_images(image, views)[..., 0].astype(np.float32)
+    assert len(answers) == views
+    np.testing.assert_allclose(merge_views(answers), image[..., 0], rtol=1e-5)
+
+
+def test_views_merge_by_geometric_mean_over_the_valid_ones():
+    depths = np.stack([np.ones((4, 8)), np.full((4, 8), 4.0)]).astype(np.float32)
+    depths[1, 0, 7] = 0.0  # the mirror's column 7 is the image's column 0
+    depths[0, 1, 3] = depths[1, 1, 4] = 0.0  # pixel (1, 3) invalid in both views
+    merged = merge_views(depths)
+    assert merged[0, 0] == pytest.approx(1.0) and merged[1, 3] == 0.0
+    assert merged[2, 5] == pytest.approx(2.0) and merged.dtype == np.float32
+
+
+def test_shipped_depth_turns_with_a_mirrored_or_half_turned_panorama():
+    """The shipped manifest's 4 views make the depth of a mirrored or half-turned panorama
+    that depth mirrored or turned (one view alone differs by 2% on average on this room, by up
+    to 19% at a pixel)."""
+    estimator = DepthEstimator.from_models_dir(MODELS)
+    assert estimator.views == 4
+    image = synthetic.generate(11, estimator.input_hw[0], "indoor").rgb  # no resize at the seam
+    depth = estimator.predict_model_size(image).depth
+    mirrored = estimator.predict_model_size(np.ascontiguousarray(image[:, ::-1])).depth
+    turned = estimator.predict_model_size(np.roll(image, image.shape[1] // 2, axis=1)).depth
+    np.testing.assert_allclose(mirrored[:, ::-1], depth, rtol=1e-4)
+    np.testing.assert_allclose(np.roll(turned, -depth.shape[1] // 2, axis=1), depth, rtol=1e-4)
+
+
+def test_the_depth_views_setting_overrides_the_manifest():
+    resources = load_resources(Settings(models_dir=MODELS, depth_views=1), Metrics())
+    try:
+        assert resources.engine.depth is not None and resources.engine.depth.views == 1
+    finally:
+        resources.close()
+    with pytest.raises(RuntimeError, match="depth views must be one of"):
+        load_resources(Settings(models_dir=MODELS, depth_views=3), Metrics())
 
 
 class OracleDepth:
@@ -102,7 +153,7 @@ class OracleDepth:
         self.depth_upright = depth_upright
         self.view_rotation = np.eye(3)
 
-    def predict_model_size(self, image: np.ndarray) -> DepthPrediction:
+    def predict_model_size(self, image: np.ndarray, pool: object = None) -> DepthPrediction:
         return DepthPrediction(
             resample.rotate_depth(self.depth_upright, self.view_rotation, (128, 256)), 0.0
         )

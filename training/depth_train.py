@@ -133,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
         preds, gts = predict(model, val.rgb, args.device), np.asarray(val.depth)
         scale = global_scale(preds, gts)
         metrics = depth_metrics(scale * preds, gts)
-        export_depth(model.cpu(), Path(args.export), (height, 2 * height), state, metrics, scale)
+        hw = (height, 2 * height)
+        export_depth(model.cpu(), Path(args.export), hw, state, metrics, scale, args.views)
         print(f"exported {args.export}", flush=True)
     return 0

@@ -90,13 +90,15 @@ def export_depth(
     state: dict,
     val_metrics: dict[str, float],
     scale: float = 1.0,
+    views: int = 1,
 ) -> None:
     """Export a ``DepthNet`` (output ``depth``, metres along the ray) and its manifest.
 
     ``scale``: the manifest's factor from the network's output to metres. ``val_metrics``
     (``depth_metrics``, with ``scale`` applied) are the exported model's validation figures:
     ``metric`` is true only when its Abs Rel as it came is within ``METRIC_SCALE_RATIO`` of the
-    median-scaled one. ``state["exported"]`` says which checkpoint it is (best or last), and
+    median-scaled one; ``views``: the test-time views the service runs (the validation figures
+    are of one view). ``state["exported"]`` says which checkpoint it is (best or last), and
     ``state["combined_from"]`` (``training.weight_average``) the checkpoints it averages."""
     unscaled, scaled = val_metrics["abs_rel_unscaled"], val_metrics["abs_rel"]
     metric = unscaled <= METRIC_SCALE_RATIO * scaled
@@ -116,6 +118,7 @@ def export_depth(
                 "unit": unit,
                 "valid_range": [0.1, 50.0],
                 "scale": scale,
+                "views": views,
             },
             "model_card": "DEPTH_MODEL_CARD.md",
             "training": {

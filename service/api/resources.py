@@ -45,6 +45,7 @@ def load_resources(settings: Settings, metrics: Metrics) -> Resources:
             settings.upright_threads,
             settings.depth_threads,
             settings.image_threads,
+            depth_views=settings.depth_views,
         )
     except ValueError as exc:
         raise RuntimeError(f"upright360 cannot start: {exc}") from exc

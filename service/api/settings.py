@@ -45,6 +45,11 @@ class Settings(BaseSettings):
         description="ONNX Runtime intra-op threads of the depth session (0: all cores); "
         "with one, concurrent requests use the other core",
     )
+    depth_views: int | None = Field(
+        None,
+        description="test-time views of the depth model (1 the image; 2 and its mirror; 4 and "
+        "their half turns), geometric mean; None: the manifest's",
+    )
     image_threads: int = Field(
         1,
         ge=0,

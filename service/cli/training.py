@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
+from service.inference.depth import VIEW_COUNTS
 from service.inference.manifest import DEFAULT_UPRIGHT_MODEL
 
 
@@ -137,6 +138,13 @@ def add_train_depth(sub: argparse._SubParsersAction) -> None:
         choices=["best", "last"],
         default="best",
         help="export the best validation checkpoint or the last one",
+    )
+    p.add_argument(
+        "--views",
+        type=int,
+        choices=VIEW_COUNTS,
+        default=1,
+        help="test-time views the export's manifest asks for (service.inference.depth)",
     )
     p.set_defaults(func=_run_depth)
 

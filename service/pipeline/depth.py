@@ -9,6 +9,7 @@ de-rotated with the core's depth-safe resampling in a single resampling step.
 from __future__ import annotations
 
 import time
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -61,11 +62,13 @@ def run_pipeline(
     derotate: bool = True,
     upright: UprightResult | None = None,
     threads: int = 1,
+    pool: Executor | None = None,
 ) -> PipelineResult:
     """Align an H x 2H panorama with its up vector ``v``, estimate depth, and de-rotate it.
 
     ``upright``: the estimate behind ``v`` (None for a caller's vector), carried into the
-    result with its timings. ``threads``: for the full-size resampling (``resample.rotate``).
+    result with its timings. ``threads``: for the full-size resampling (``resample.rotate``);
+    ``pool``: for the depth model's views (``DepthEstimator.predict_model_size``).
     """
     timings = dict(upright.timings_ms) if upright else {}
     v = sphere.as_unit_vector(v)
@@ -76,7 +79,7 @@ def run_pipeline(
     start = time.perf_counter()
     aligned = resample.rotate(image, q, threads=threads) if applied else image
     timings["align"] = (time.perf_counter() - start) * 1000.0
-    prediction = depth_model.predict_model_size(aligned)
+    prediction = depth_model.predict_model_size(aligned, pool)
     small = prediction.depth
     timings["depth"] = prediction.inference_ms
 

@@ -105,10 +105,12 @@ class Engine:
         depth_threads: int = 1,
         image_threads: int = 1,
         with_depth: bool = True,
+        depth_views: int | None = None,
     ) -> Engine:
         """Load every model of ``names`` from ``models_dir``; ``ValueError`` naming the file
         that is missing or unreadable. Every manifest and model file is checked for presence
-        before any session is made, so a missing one stops a start at once."""
+        before any session is made, so a missing one stops a start at once. ``depth_views``:
+        the depth model's test-time views (None: its manifest's)."""
         names = names or ModelNames()
         wanted = [*UPRIGHT_CHOICES, "axis", *(["depth"] if with_depth else [])]
         manifests = {
@@ -121,7 +123,9 @@ class Engine:
         upright = {c: UprightEstimator(manifests[c], upright_threads) for c in UPRIGHT_CHOICES}
         axis = AxisClassifier(manifests["axis"], upright_threads)
         calibration = ConfidenceCalibration.beside_models(models_dir)
-        depth = DepthEstimator(manifests["depth"], depth_threads) if with_depth else None
+        depth = None
+        if with_depth:
+            depth = DepthEstimator(manifests["depth"], depth_threads, depth_views)
         return cls(upright, axis, depth, image_threads, calibration)
 
     def estimator(self, choice: str) -> UprightEstimator:
@@ -152,7 +156,7 @@ class Engine:
 
     def estimate_depth(self, image: np.ndarray) -> DepthPrediction:
         """Depth of the panorama as given (no alignment), at its own size."""
-        return self._depth_model().predict(image)
+        return self._depth_model().predict(image, self._helpers)
 
     def run_pipeline(
         self, image: np.ndarray, options: PipelineOptions | None = None
@@ -173,6 +177,7 @@ class Engine:
             options.derotate,
             result,
             self.image_threads,
+            self._helpers,
         )
 
     def align(self, image: np.ndarray, v: np.ndarray) -> np.ndarray:
