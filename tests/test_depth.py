@@ -134,6 +134,8 @@ def test_the_depth_views_setting_overrides_the_manifest():
     resources = load_resources(Settings(models_dir=MODELS, depth_views=1), Metrics())
     try:
         assert resources.engine.depth is not None and resources.engine.depth.views == 1
+        assert resources.engine.manifests()["depth"]["output"]["views"] == 1  # as served
+        assert resources.engine.depth.manifest.output["views"] == 4  # the file's, untouched
     finally:
         resources.close()
     with pytest.raises(RuntimeError, match="depth views must be one of"):

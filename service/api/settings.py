@@ -48,7 +48,7 @@ class Settings(BaseSettings):
     depth_views: int | None = Field(
         None,
         description="test-time views of the depth model (1 the image; 2 and its mirror; 4 and "
-        "their half turns), geometric mean; None: the manifest's",
+        "their half turns), geometric mean; None: the manifest's. GET /models shows the served one",
     )
     image_threads: int = Field(
         1,

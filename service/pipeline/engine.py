@@ -195,12 +195,14 @@ class Engine:
             self.depth.predict(blank)
 
     def manifests(self) -> dict[str, dict]:
-        """The loaded models' manifests by choice name (and ``depth``)."""
+        """The loaded models' manifests by choice name (and ``depth``, its ``output.views``
+        the views served, which a setting may have changed)."""
         out = {name: e.manifest.to_json() for name, e in self.upright.items()}
         if self.axis is not None:
             out["axis"] = self.axis.manifest.to_json()
         if self.depth is not None:
-            out["depth"] = self.depth.manifest.to_json()
+            depth = self.depth.manifest.to_json()
+            out["depth"] = {**depth, "output": {**depth["output"], "views": self.depth.views}}
         return out
 
     @property
