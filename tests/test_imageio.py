@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import tempfile
+
 import numpy as np
 import OpenEXR
 import pytest
 
+from service.api.metrics import Metrics
+from service.api.resources import load_resources
+from service.api.settings import Settings
 from service.io import codecs
+from tests.conftest import MODELS
 
 
 def test_depth_exr_round_trip_and_header(tmp_path):
@@ -64,6 +70,35 @@ def test_zip_level_trades_size_for_speed_and_stays_exact():
     for level in (0, 10):
         with pytest.raises(ValueError, match="zip level"):
             codecs.set_exr_zip_level(level)
+
+
+def test_exr_threads_write_the_same_file_and_leave_no_temporary_file(tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where encode_depth_exr writes
+    rows, cols = np.mgrid[0:256, 0:512]
+    depth = (2.0 + np.sin(rows / 20.0) * np.cos(cols / 35.0)).astype(np.float32)
+    before = OpenEXR.global_thread_count()
+    try:
+        files = {}
+        for threads in (0, 2):
+            codecs.set_exr_threads(threads)
+            files[threads] = codecs.encode_depth_exr(depth)
+    finally:
+        codecs.set_exr_threads(before)
+    assert files[0] == files[2]
+    np.testing.assert_array_equal(codecs.decode_depth_exr(files[2]), depth)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ValueError, match="EXR threads"):
+        codecs.set_exr_threads(-1)
+
+
+def test_the_exr_threads_setting_reaches_openexr():
+    before = OpenEXR.global_thread_count()
+    resources = load_resources(Settings(models_dir=MODELS, exr_threads=3), Metrics())
+    try:
+        assert OpenEXR.global_thread_count() == 3
+    finally:
+        resources.close()
+        codecs.set_exr_threads(before)
 
 
 def test_full_mantissa_and_bad_bit_counts():

@@ -50,6 +50,7 @@ def load_resources(settings: Settings, metrics: Metrics) -> Resources:
     except ValueError as exc:
         raise RuntimeError(f"upright360 cannot start: {exc}") from exc
     codecs.set_exr_zip_level(settings.exr_zip_level)
+    codecs.set_exr_threads(settings.exr_threads)
     cv2.setNumThreads(resample.resolve_threads(settings.image_threads))  # OpenCV's, per call
     engine.warm_up()
     pool = InferencePool(settings.inference_workers, settings.max_queue, settings.retry_after_s)

@@ -70,6 +70,12 @@ class Settings(BaseSettings):
         description="zlib level of depth EXR answers (1: fastest; OpenEXR's default 4 writes a "
         "2048x1024 depth about 25 ms slower for a 20% smaller file, bench/bench_service.py)",
     )
+    exr_threads: int = Field(
+        2,
+        ge=0,
+        description="OpenEXR's process-wide threads compressing depth EXR answers (0: the "
+        "request's own thread)",
+    )
     inference_workers: int = Field(3, description="requests computed at the same time")
     max_queue: int = Field(16, description="requests waiting beyond the workers before 503")
     retry_after_s: int = Field(2, description="Retry-After of a 503 when the queue is full")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ctypes
 import io
+import tempfile
 from pathlib import Path
 
 import cv2
@@ -126,16 +127,33 @@ def set_exr_zip_level(level: int) -> None:
     setter(level)
 
 
-def encode_depth_exr(depth: np.ndarray, mantissa_bits: int = FLOAT32_MANTISSA_BITS) -> bytes:
-    """EXR bytes of a depth map in metres (float32, channel ``Y``, ZIP); NaN/inf/<=0 -> 0.
+def set_exr_threads(threads: int) -> None:
+    """Process-wide threads that compress the EXR files written after the call (OpenEXR's
+    global pool, shared by every writer; 0: the calling thread compresses)."""
+    if threads < 0:
+        raise ValueError(f"EXR threads must be >= 0. Got {threads}.")
+    OpenEXR.set_global_thread_count(threads)
 
-    ``mantissa_bits`` < 23 stores the values rounded to that precision (``round_mantissa``).
-    """
+
+def depth_exr_file(depth: np.ndarray, mantissa_bits: int = FLOAT32_MANTISSA_BITS) -> OpenEXR.File:
+    """The OpenEXR file of a depth map in metres (float32, channel ``Y``, ZIP); NaN/inf/<=0
+    -> 0. ``mantissa_bits`` < 23 stores the values rounded to that precision
+    (``round_mantissa``)."""
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    stream = io.BytesIO()
     channel = round_mantissa(_clean_depth(depth), mantissa_bits)
-    OpenEXR.File(header, {DEPTH_CHANNEL: channel}).write(stream)
-    return stream.getvalue()
+    return OpenEXR.File(header, {DEPTH_CHANNEL: channel})
+
+
+def encode_depth_exr(depth: np.ndarray, mantissa_bits: int = FLOAT32_MANTISSA_BITS) -> bytes:
+    """EXR bytes of a depth map (``depth_exr_file``).
+
+    Written through a temporary file, not a Python stream: OpenEXR calls a stream's
+    ``write`` once per block, taking the GIL each time, which beside a busy Python thread
+    makes a write several times slower (``python -m bench.bench_exr``).
+    """
+    with tempfile.NamedTemporaryFile(prefix="upright360-", suffix=".exr") as file:
+        depth_exr_file(depth, mantissa_bits).write(file.name)
+        return Path(file.name).read_bytes()
 
 
 def decode_depth_exr(data: bytes) -> np.ndarray:
