@@ -9,7 +9,8 @@
 - memory: 16 concurrent 8192x4096 JPEG uploads to /upright; peak RSS of the server (VmHWM);
 - the depth EXR of that 2048x1024 input (exact, from /depth?format=npy): size and ZIP writing
   time with every mantissa bit and with the service's ``exr_mantissa_bits``, at OpenEXR's
-  default zlib level and at the service's ``exr_zip_level``.
+  default zlib level and at the service's ``exr_zip_level``, on the service's ``exr_threads``
+  (``bench_exr`` for the writing itself).
 
     python -m bench.bench_service [--requests 20] [--rounds 5] [--image ROOM --outdoor-image HILL]
 
@@ -250,11 +251,13 @@ def main() -> None:
             answer = http.post("/depth?format=npy", files={"image": ("p.jpg", body)})
         depth = np.load(io.BytesIO(answer.raise_for_status().content))
     settings = Settings()
+    codecs.set_exr_threads(settings.exr_threads)
     for bits in sorted({codecs.FLOAT32_MANTISSA_BITS, settings.exr_mantissa_bits}):
         for level in sorted({codecs.EXR_DEFAULT_ZIP_LEVEL, settings.exr_zip_level}):
             size_mb, ms = exr_costs(depth, bits, level)
             print(
-                f"depth EXR 2048x1024, {bits} mantissa bits, zip level {level}: "
+                f"depth EXR 2048x1024, {bits} mantissa bits, zip level {level}, "
+                f"{settings.exr_threads} OpenEXR threads: "
                 f"{size_mb:.2f} MB in {ms:.1f} ms"
             )
     with running_server(env) as (url, pid):
