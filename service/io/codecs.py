@@ -169,8 +169,8 @@ def decode_depth_exr(data: bytes) -> np.ndarray:
 
 
 def write_depth_exr(path: str | Path, depth: np.ndarray) -> None:
-    """Write a depth map in metres as EXR (see ``encode_depth_exr``)."""
-    Path(path).write_bytes(encode_depth_exr(depth))
+    """Write a depth map in metres as EXR (``depth_exr_file``), straight to ``path``."""
+    depth_exr_file(depth).write(str(path))
 
 
 def read_depth_exr(path: str | Path) -> np.ndarray:
