@@ -20,11 +20,13 @@ from service.geometry.vanishing import (
     azimuth_sectors,
     detect_segments,
     distinct_lines,
+    level_percentiles,
     line_image,
     manhattan_axes,
     manhattan_yaw,
     refine_upright,
     room_axes,
+    stretch_levels,
 )
 from service.inference.axis import UP_AXIS, AxisClassifier
 from service.inference.upright import UprightEstimator
@@ -519,6 +521,42 @@ def test_the_lines_refine_the_single_view_and_line_free_scenes_get_the_horizon_v
     np.testing.assert_allclose(result.estimate.vector, single, atol=1e-9)
     exact = model.estimate(small, exact_views=True).vector
     assert sphere.angular_error_deg(exact, single) > 0.01  # not the exact views' prior
+
+
+def underexposed(image: np.ndarray, seed: int) -> np.ndarray:
+    """``image`` as a dark, noisy capture (gain 0.2, gamma 2.5, noise sigma 5 levels)."""
+    x = 0.2 * (image.astype(np.float32) / 255.0) ** 2.5 * 255.0
+    x += np.random.default_rng(seed).normal(0.0, 5.0, x.shape)
+    return np.clip(x + 0.5, 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_dark_rooms_keep_their_vertical(seed):
+    # Without the stretch of an underexposed line image, 3 of these 4 found no vertical; with
+    # it the worst was 0.26 degrees.
+    v = TILTS[seed]
+    result = refine_upright(underexposed(tilted_room(seed), seed), perturb(v, 10.0, towards=seed))
+    assert result.refined, result.reason
+    assert sphere.angular_error_deg(result.vector, v) < 1.0
+
+
+def test_only_an_underexposed_line_image_is_stretched():
+    room = tilted_room(0)
+    grey = cv2.cvtColor(room, cv2.COLOR_RGB2GRAY)
+    np.testing.assert_array_equal(line_image(room).grey, grey)  # exposed well: as it is
+    dark = line_image(underexposed(room, 0)).grey
+    assert np.percentile(dark, 99.5) > 200 and dark.std() > 0.5 * grey.std()
+
+
+def test_level_percentiles_and_stretch_levels():
+    rng = np.random.default_rng(4)
+    dark = np.clip(rng.normal(40.0, 12.0, (64, 128)), 0, 255).astype(np.uint8)
+    lo, hi = np.percentile(dark, (0.5, 99.5))
+    assert level_percentiles(dark) == pytest.approx((lo, hi), abs=1e-9)
+    expected = np.clip((dark.astype(np.float64) - lo) * (255.0 / (hi - lo)) + 0.5, 0, 255)
+    np.testing.assert_array_equal(stretch_levels(dark, lo, hi), expected.astype(np.uint8))
+    flat = np.full((64, 128), 90, np.uint8)
+    np.testing.assert_array_equal(stretch_levels(flat, 90.0, 90.0), flat)  # nothing to stretch
 
 
 def test_the_line_views_in_parts_give_the_segments_of_all_views_and_the_same_answer():

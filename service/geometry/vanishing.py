@@ -4,8 +4,10 @@ The CNN's up vector ``v0`` is robust (it has the right sign) but coarse, a few t
 degrees off. In man-made scenes the vertical edges are great circles through the true up
 vector, so the line segments of the panorama pin it down to a fraction of a degree:
 
-1. ``detect_segments``: the panorama (shrunk to at most ``MAX_HEIGHT`` rows so that the cost
-   does not grow with the input) is sampled into pinhole views by the rotation core
+1. ``detect_segments``: the panorama (``line_image``: grey, shrunk to at most ``MAX_HEIGHT``
+   rows so that the cost does not grow with the input; an underexposed one's levels stretched
+   and lightly smoothed, so that dark captures give segments too) is sampled into pinhole
+   views by the rotation core
    (``perspective.perspective_view``); OpenCV's line segment detector finds segments in each, and
    each segment's endpoints become unit directions d1, d2 in the panorama's frame. A segment
    is its great circle's unit normal n = (d1 x d2) / |d1 x d2|, weighted by its angular length.
@@ -63,6 +65,9 @@ from service.io import pixels
 MAX_HEIGHT = 512  # panoramas are shrunk to at most 1024 x 512 before the views are sampled
 VIEW_SIZE = 216  # pixels, width = height of each view (1.9 pixels per degree at its centre)
 VIEW_FOV_DEG = 90.0
+STRETCH_PERCENTILES = (0.5, 99.5)  # an underexposed image's levels mapped to 0 and 255 ...
+UNDEREXPOSED_LEVEL = 128.0  # ... when its upper one is below this (under half the range)
+SMOOTHING_SIGMA_PX = 1.0  # Gaussian smoothing of a stretched line image (its raised noise)
 MIN_SEGMENT_PX = 12.0  # shortest segment kept, in view pixels (about 6 degrees at the centre)
 BORDER_PX = 2.0  # segments along a view's border (both ends this close to it) are dropped
 AZIMUTH_SECTORS = 8
@@ -181,18 +186,55 @@ def _view_maps(in_hw: tuple[int, int], size: int, fov_deg: float) -> list[tuple]
     return maps
 
 
-def line_image(image: np.ndarray) -> np.ndarray:
-    """The uint8 grey panorama of at most ``MAX_HEIGHT`` rows that ``detect_segments`` samples
-    its views from (area interpolation when shrinking). One already so is returned as it is,
-    so that ``detect_segments(line_image(x))`` is ``detect_segments(x)``: a caller that runs
-    the detection in parts converts once."""
+@dataclass(frozen=True)
+class LineImage:
+    """The grey uint8 panorama (H x 2H, H <= ``MAX_HEIGHT``) that ``detect_segments`` samples
+    its views from, as ``line_image`` makes it."""
+
+    grey: np.ndarray
+
+
+def level_percentiles(grey: np.ndarray) -> tuple[float, float]:
+    """The grey levels at ``STRETCH_PERCENTILES`` of a uint8 image (NumPy's linear
+    percentiles, from its histogram)."""
+    counts = np.cumsum(np.bincount(grey.ravel(), minlength=256))
+    last = int(counts[-1]) - 1
+    levels = []
+    for q in STRETCH_PERCENTILES:
+        position = q / 100.0 * last
+        below = math.floor(position)
+        lower, upper = np.searchsorted(counts, [below, min(below + 1, last)], side="right")
+        levels.append(float(lower) + (position - below) * float(upper - lower))
+    return levels[0], levels[1]
+
+
+def stretch_levels(grey: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``grey`` (uint8) with the levels ``lo`` and ``hi`` mapped to 0 and 255, linearly,
+    clipped; as it is when they are within one level."""
+    if hi - lo < 1.0:
+        return grey
+    table = (np.arange(256, dtype=np.float64) - lo) * (255.0 / (hi - lo)) + 0.5
+    return cv2.LUT(grey, np.clip(table, 0, 255).astype(np.uint8))
+
+
+def line_image(image: np.ndarray) -> LineImage:
+    """The image ``detect_segments`` detects lines in: ``image`` (grey, RGB or RGBA, uint8,
+    uint16 or float32, H x 2H) in grey, area-shrunk to at most ``MAX_HEIGHT`` rows. An
+    underexposed one (its upper percentile level under ``UNDEREXPOSED_LEVEL``) gets its
+    contrast back: its ``level_percentiles`` stretched to 0 and 255, then smoothed by a
+    Gaussian of ``SMOOTHING_SIGMA_PX`` against the noise the stretch raises. A caller that runs
+    the detection in parts makes it once."""
     resample.check_equirect(image)
-    if image.ndim == 2 and image.dtype == np.uint8 and image.shape[0] <= MAX_HEIGHT:
-        return image
-    grey = cv2.cvtColor(pixels.to_rgb8(image), cv2.COLOR_RGB2GRAY)
+    if image.ndim == 2 and image.dtype == np.uint8:
+        grey = image
+    else:
+        grey = cv2.cvtColor(pixels.to_rgb8(image), cv2.COLOR_RGB2GRAY)
     if grey.shape[0] > MAX_HEIGHT:
         grey = cv2.resize(grey, (2 * MAX_HEIGHT, MAX_HEIGHT), interpolation=cv2.INTER_AREA)
-    return grey
+    lo, hi = level_percentiles(grey)
+    if hi < UNDEREXPOSED_LEVEL:
+        grey = cv2.GaussianBlur(stretch_levels(grey, lo, hi), (0, 0), SMOOTHING_SIGMA_PX)
+    return LineImage(grey)
 
 
 def _along_border(lines: np.ndarray, size: int) -> np.ndarray:
@@ -210,7 +252,7 @@ def _along_border(lines: np.ndarray, size: int) -> np.ndarray:
 
 
 def detect_segments(
-    image: np.ndarray,
+    image: np.ndarray | LineImage,
     view_size: int = VIEW_SIZE,
     fov_deg: float = VIEW_FOV_DEG,
     min_length_px: float = MIN_SEGMENT_PX,
@@ -218,16 +260,17 @@ def detect_segments(
 ) -> LineSegments:
     """Line segments of an equirectangular panorama as great circles (see ``LineSegments``).
 
-    ``image``: H x 2H, grey or RGB(A), uint8/uint16/float32. It is shrunk to at most 1024 x 512
-    and sampled into ten ``view_size`` pinhole views of ``fov_deg`` (``view_rotations``) by
-    the rotation core; OpenCV's line segment detector (scale 1, so its coordinates follow the
+    ``image``: H x 2H, grey or RGB(A), uint8/uint16/float32, or its ``line_image``. Its line
+    image (grey, at most 1024 x 512, stretched if underexposed) is sampled into ten
+    ``view_size`` pinhole views of ``fov_deg`` (``view_rotations``) by the rotation core;
+    OpenCV's line segment detector (scale 1, so its coordinates follow the
     pixel-centres-at-integers convention) runs on each and segments shorter than
     ``min_length_px`` view pixels and those along a view's border are dropped. The views overlap
     (every horizon direction is in two of them), so a segment may be reported twice.
     ``views``: which of the ten views (``LineSegments.concatenate`` of the segments of
     consecutive slices is the segments of all of them, exactly).
     """
-    grey = line_image(image)
+    grey = (image if isinstance(image, LineImage) else line_image(image)).grey
     padded = resample.pad_for_sampling(grey, 1)
     lsd = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD, 1.0)
     starts, ends = [np.zeros((0, 3))], [np.zeros((0, 3))]
@@ -579,12 +622,15 @@ def manhattan_yaw(
 
 
 __all__ = [
+    "LineImage",
     "LineSegments",
     "Refinement",
     "azimuth_sectors",
     "detect_segments",
     "distinct_lines",
+    "level_percentiles",
     "line_confidence",
+    "line_image",
     "manhattan_axes",
     "manhattan_yaw",
     "refine_upright",

@@ -225,7 +225,7 @@ def estimate_upright(
     if axis_model is None:
         raise ValueError("the refinement needs an AxisUp model")
     rgb = pixels.to_rgb8(image)
-    grey = line_image(rgb)  # converted once for both parts
+    grey = line_image(rgb)  # made once for both parts
     found = None
     if pool is not None:
         found = [pool.submit(detect_segments, grey, views=part) for part in LINE_VIEW_PARTS]
