@@ -14,12 +14,10 @@ import pytest
 from service import synthetic
 from service.geometry import resample, sphere
 from service.geometry.vanishing import (
-    BLOCKY,
     MIN_CONVERGING_LINES,
     MIN_MANHATTAN_DEG,
     LineSegments,
     azimuth_sectors,
-    blockiness,
     detect_segments,
     distinct_lines,
     level_percentiles,
@@ -32,7 +30,6 @@ from service.geometry.vanishing import (
 )
 from service.inference.axis import UP_AXIS, AxisClassifier
 from service.inference.upright import UprightEstimator
-from service.io import codecs
 from service.pipeline.upright import (
     LINE_VIEW_PARTS,
     combined_confidence,
@@ -534,27 +531,13 @@ def underexposed(image: np.ndarray, seed: int) -> np.ndarray:
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
-@pytest.mark.parametrize("capture", ["dark", "jpeg"])
-def test_dark_and_strongly_compressed_rooms_keep_their_vertical(seed, capture):
-    # Without the line image's stretch (dark) and smoothing (JPEG quality 8), 6 of these 8
-    # found no vertical or the wrong line family (30+ degrees off).
-    room = tilted_room(seed)
-    if capture == "dark":
-        image = underexposed(room, seed)
-    else:
-        image = codecs.decode_image(codecs.encode_image(room, ".jpg", 8))
+def test_dark_rooms_keep_their_vertical(seed):
+    # Without the stretch of an underexposed line image, 3 of these 4 found no vertical; with
+    # it the worst was 0.26 degrees.
     v = TILTS[seed]
-    result = refine_upright(image, perturb(v, 10.0, towards=seed))
+    result = refine_upright(underexposed(tilted_room(seed), seed), perturb(v, 10.0, towards=seed))
     assert result.refined, result.reason
     assert sphere.angular_error_deg(result.vector, v) < 1.0
-
-
-def test_blockiness_tells_a_strongly_compressed_jpeg():
-    grey = cv2.cvtColor(tilted_room(1), cv2.COLOR_RGB2GRAY)
-    assert blockiness(grey) < 1.2 < BLOCKY  # no block grid
-    for quality, blocky in ((90, False), (8, True)):
-        decoded = codecs.decode_image(codecs.encode_image(grey, ".jpg", quality))
-        assert (blockiness(decoded) >= BLOCKY) == blocky, quality
 
 
 def test_only_an_underexposed_line_image_is_stretched():

@@ -67,9 +67,7 @@ VIEW_SIZE = 216  # pixels, width = height of each view (1.9 pixels per degree at
 VIEW_FOV_DEG = 90.0
 STRETCH_PERCENTILES = (0.5, 99.5)  # an underexposed image's levels mapped to 0 and 255 ...
 UNDEREXPOSED_LEVEL = 128.0  # ... when its upper one is below this (under half the range)
-SMOOTHING_SIGMA_PX = 1.0  # Gaussian smoothing of a stretched or blocky line image
-JPEG_BLOCK_PX = 8
-BLOCKY = 1.8  # ``blockiness`` from which a strongly compressed JPEG's line image is smoothed
+SMOOTHING_SIGMA_PX = 1.0  # Gaussian smoothing of a stretched line image (its raised noise)
 MIN_SEGMENT_PX = 12.0  # shortest segment kept, in view pixels (about 6 degrees at the centre)
 BORDER_PX = 2.0  # segments along a view's border (both ends this close to it) are dropped
 AZIMUTH_SECTORS = 8
@@ -219,22 +217,6 @@ def stretch_levels(grey: np.ndarray, lo: float, hi: float) -> np.ndarray:
     return cv2.LUT(grey, np.clip(table, 0, 255).astype(np.uint8))
 
 
-def blockiness(grey: np.ndarray) -> float:
-    """How strongly ``grey`` (uint8, as delivered) shows JPEG's 8 x 8 block grid: the mean
-    absolute step between neighbouring pixels across block borders over that within blocks,
-    both directions, on every fourth row and column. About 1 without a grid, 1.0-1.6 for
-    qualities 75-90, 1.4-12 for 5-20."""
-    g = grey[::4].astype(np.int16)
-    across = np.abs(np.diff(g, axis=1))
-    g = grey[:, ::4].astype(np.int16)
-    down = np.abs(np.diff(g, axis=0))
-    border_x = np.arange(across.shape[1]) % JPEG_BLOCK_PX == JPEG_BLOCK_PX - 1
-    border_y = np.arange(down.shape[0]) % JPEG_BLOCK_PX == JPEG_BLOCK_PX - 1
-    at = across[:, border_x].mean() + down[border_y].mean()
-    within = across[:, ~border_x].mean() + down[~border_y].mean()
-    return float(at / max(within, 1e-6))
-
-
 def line_image(image: np.ndarray) -> LineImage:
     """The image ``detect_segments`` detects lines in: ``image`` (grey, RGB or RGBA, uint8,
     uint16 or float32, H x 2H) in grey, area-shrunk to at most ``MAX_HEIGHT`` rows. An
@@ -247,14 +229,11 @@ def line_image(image: np.ndarray) -> LineImage:
         grey = image
     else:
         grey = cv2.cvtColor(pixels.to_rgb8(image), cv2.COLOR_RGB2GRAY)
-    blocky = blockiness(grey) >= BLOCKY
     if grey.shape[0] > MAX_HEIGHT:
         grey = cv2.resize(grey, (2 * MAX_HEIGHT, MAX_HEIGHT), interpolation=cv2.INTER_AREA)
     lo, hi = level_percentiles(grey)
     if hi < UNDEREXPOSED_LEVEL:
-        grey = stretch_levels(grey, lo, hi)
-    if hi < UNDEREXPOSED_LEVEL or blocky:
-        grey = cv2.GaussianBlur(grey, (0, 0), SMOOTHING_SIGMA_PX)
+        grey = cv2.GaussianBlur(stretch_levels(grey, lo, hi), (0, 0), SMOOTHING_SIGMA_PX)
     return LineImage(grey)
 
 
