@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from service import synthetic
+from service.evaluation.conditions import underexpose
 from service.geometry import resample, sphere
 from service.geometry.vanishing import (
     MIN_CONVERGING_LINES,
@@ -524,10 +525,9 @@ def test_the_lines_refine_the_single_view_and_line_free_scenes_get_the_horizon_v
 
 
 def underexposed(image: np.ndarray, seed: int) -> np.ndarray:
-    """``image`` as a dark, noisy capture (gain 0.2, gamma 2.5, noise sigma 5 levels)."""
-    x = 0.2 * (image.astype(np.float32) / 255.0) ** 2.5 * 255.0
-    x += np.random.default_rng(seed).normal(0.0, 5.0, x.shape)
-    return np.clip(x + 0.5, 0, 255).astype(np.uint8)
+    """``image`` as the darkest capture of the ``dark`` condition (gain 0.2, gamma 2.5, noise
+    sigma 5 levels)."""
+    return underexpose(image, 0.2, 2.5, 5.0, np.random.default_rng(seed))
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])

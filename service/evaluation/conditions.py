@@ -118,11 +118,21 @@ def _tripod(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return out
 
 
-def _dark(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def underexpose(
+    image: np.ndarray, gain: float, gamma: float, noise_sigma: float, rng: np.random.Generator
+) -> np.ndarray:
+    """``image`` (RGB uint8) as an underexposed capture: 255 gain (x / 255)^gamma plus Gaussian
+    noise of ``noise_sigma`` levels (``dark`` draws the three)."""
     x = image.astype(np.float32) / 255.0
-    x = rng.uniform(0.2, 0.45) * x ** rng.uniform(1.5, 2.5) * 255.0
-    x += rng.normal(0.0, rng.uniform(2.0, 5.0), x.shape).astype(np.float32)
+    x = gain * x**gamma * 255.0
+    x += rng.normal(0.0, noise_sigma, x.shape).astype(np.float32)
     return np.clip(x + 0.5, 0, 255).astype(np.uint8)
+
+
+def _dark(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    return underexpose(
+        image, rng.uniform(0.2, 0.45), rng.uniform(1.5, 2.5), rng.uniform(2.0, 5.0), rng
+    )
 
 
 def _jpeg(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:

@@ -230,7 +230,7 @@ def line_image(image: np.ndarray) -> LineImage:
     else:
         grey = cv2.cvtColor(pixels.to_rgb8(image), cv2.COLOR_RGB2GRAY)
     if grey.shape[0] > MAX_HEIGHT:
-        grey = cv2.resize(grey, (2 * MAX_HEIGHT, MAX_HEIGHT), interpolation=cv2.INTER_AREA)
+        grey = pixels.resize_image(grey, (MAX_HEIGHT, 2 * MAX_HEIGHT))
     lo, hi = level_percentiles(grey)
     if hi < UNDEREXPOSED_LEVEL:
         grey = cv2.GaussianBlur(stretch_levels(grey, lo, hi), (0, 0), SMOOTHING_SIGMA_PX)
