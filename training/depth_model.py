@@ -48,8 +48,9 @@ class UpBlock(nn.Module):
 class DepthNet(nn.Module):
     """Encoder (strides 2..32) + decoder to stride 2, bilinear to full size; (N, 1, H, W) metres."""
 
-    def __init__(self, frozen_blocks: int = 5, width: int = 32) -> None:
+    def __init__(self, frozen_blocks: int = 5, width: int = 32, frozen_norms: bool = False) -> None:
         super().__init__()
+        self.frozen_norms = frozen_norms  # every batch norm in eval mode, also when training
         self.encoder = Lite0Encoder(frozen_blocks)
         c2, c4, c8, c16, c32 = Lite0Encoder.channels
         self.reduce = nn.Conv2d(c32, 4 * width, 1)
@@ -60,6 +61,14 @@ class DepthNet(nn.Module):
         self.head = nn.Conv2d(width, 1, 1)
         # log-depth bias so that an untrained net starts near 3 m
         nn.init.constant_(self.head.bias, 1.1)
+
+    def train(self, mode: bool = True) -> DepthNet:
+        super().train(mode)
+        if self.frozen_norms:
+            for m in self.modules():
+                if isinstance(m, nn.modules.batchnorm._BatchNorm):
+                    m.eval()
+        return self
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return torch.exp(self.log_depth(x))

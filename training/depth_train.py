@@ -7,7 +7,10 @@ Validation: Abs Rel after median scaling on held-out scenes (seeds disjoint from
 after the batch-norm statistics are re-estimated on ``--bn-samples`` training samples
 (``training.batch_norm``; the export re-estimates them the same way).
 The export calibrates the manifest's ``scale`` on those scenes (``global_scale``) and judges
-``metric`` with it.
+``metric`` with it. ``--init-onnx FILE --frozen-norms`` starts a new workdir from an exported
+model (``training.onnx_weights``) and trains it with every batch norm frozen (nothing is
+re-estimated then); with ``--max-samples 0`` it writes that model as ``last.pt``, e.g. as the
+base of ``average-checkpoints``.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import torch
 
 from service.evaluation.depth_metrics import depth_metrics, global_scale
 from service.inference import preprocess
-from training import augment, batch_norm
+from training import augment, batch_norm, onnx_weights
 from training.depth_data import build_depth_cache, depth_batches, small_tilt
 from training.depth_model import DepthNet, gradient_loss, scale_invariant_loss
 from training.depth_real_terms import load_real, real_terms
@@ -46,6 +49,11 @@ def predict(model: DepthNet, rgb: np.ndarray, device: str) -> np.ndarray:
 
 def run(args: argparse.Namespace) -> int:
     """Train (or resume) and export the best model as ONNX with its manifest."""
+    if args.init_onnx and not args.frozen_norms:
+        raise ValueError(
+            "--init-onnx: an exported network has its batch norms folded in, with no "
+            "statistics to re-estimate; train it with --frozen-norms"
+        )
     workdir = Path(args.workdir or Path.home() / ".cache/upright360/depth")
     workdir.mkdir(parents=True, exist_ok=True)
     if args.threads:
@@ -62,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
         height,
         args.kind,
     )
-    model = DepthNet(frozen_blocks=args.frozen_blocks).to(args.device)
+    model = DepthNet(frozen_blocks=args.frozen_blocks, frozen_norms=args.frozen_norms)
+    model = model.to(args.device)
     trainable = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(trainable, lr=args.lr, weight_decay=1e-4)
     rng = np.random.default_rng(args.seed)
@@ -109,10 +118,19 @@ def run(args: argparse.Namespace) -> int:
         for _ in range(max(1, args.bn_samples // size)):
             yield augmented(next(batches), bn_rng)[0]
 
+    reestimated = args.bn_samples and not args.frozen_norms
+
     def validate() -> dict[str, float]:
-        if args.bn_samples:
+        if reestimated:
             batch_norm.reestimate(model, statistics_batches())
         return depth_metrics(predict(model, val.rgb, args.device), np.asarray(val.depth))
+
+    def import_weights() -> None:
+        """``--init-onnx``: the weights of an exported model (``training.onnx_weights``)."""
+        example = torch.zeros(1, 3, height, 2 * height)
+        onnx_weights.load_folded(model.cpu(), Path(args.init_onnx), example)
+        model.to(args.device)
+        print(f"weights from {args.init_onnx}", flush=True)
 
     state = run_epochs(
         args,
@@ -125,9 +143,10 @@ def run(args: argparse.Namespace) -> int:
         "abs_rel",
         keep=args.export_checkpoint,
         resume_lr=args.resume_lr,
+        start=import_weights if args.init_onnx else None,
     )
     if args.export:
-        if args.bn_samples:  # best.pt holds the statistics it was validated with
+        if reestimated:  # best.pt holds the statistics it was validated with
             batch_norm.reestimate(model, statistics_batches())
         state = {**state, "exported": args.export_checkpoint}
         preds, gts = predict(model, val.rgb, args.device), np.asarray(val.depth)

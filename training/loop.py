@@ -35,6 +35,7 @@ def run_epochs(
     metric: str,
     keep: str = "best",
     resume_lr: float | None = None,
+    start: Callable[[], None] | None = None,
 ) -> dict:
     """Train until ``args.max_samples`` (or ``args.max_minutes``); returns the final state.
 
@@ -42,7 +43,9 @@ def run_epochs(
     ``metric`` (lower is better) selects ``best.pt`` and drives the scheduler. ``keep``: the
     weights ``model`` holds at the end, ``best`` (``best.pt``) or ``last``. ``resume_lr``: on
     resuming, every parameter group's learning rate is set to it (a manual step of the
-    schedule, e.g. for a fine-tuning phase); the scheduler goes on from there.
+    schedule, e.g. for a fine-tuning phase); the scheduler goes on from there. ``start``: run
+    when the workdir holds no checkpoint (e.g. weights imported from a file), after which the
+    model is saved as ``last.pt`` at 0 samples, so that a run with ``max_samples`` 0 writes it.
     """
     scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
         optimizer, factor=args.lr_factor, patience=args.lr_patience
@@ -51,6 +54,9 @@ def run_epochs(
     state = checkpoints.resume(model, optimizer, scheduler, rng, args.device)
     if state is None:
         state = {"samples": 0, "best": float("inf"), "history": []}
+        if start is not None:
+            start()
+            checkpoints.save(model, optimizer, scheduler, rng, state, plain_args(args), True)
     else:
         print(f"resumed from {checkpoints.last} at {state['samples']} samples", flush=True)
         if resume_lr is not None:

@@ -123,6 +123,18 @@ def add_train_depth(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--frozen-blocks", type=int, default=5)
     p.add_argument(
+        "--init-onnx",
+        default=None,
+        help="start a new workdir from this exported depth model (e.g. models/depth.onnx) "
+        "instead of ImageNet weights (needs --frozen-norms); ignored when the workdir holds "
+        "a checkpoint",
+    )
+    p.add_argument(
+        "--frozen-norms",
+        action="store_true",
+        help="every batch norm keeps its statistics while training (nothing to re-estimate)",
+    )
+    p.add_argument(
         "--bn-samples",
         type=int,
         default=256,
