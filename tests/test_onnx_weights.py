@@ -5,6 +5,7 @@ a file of another network is refused; ``train-depth --init-onnx`` exports it bac
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -121,3 +122,11 @@ def test_train_depth_from_an_exported_model_exports_it_back(tmp_path):
     assert (work / "last.pt").is_file()
     x = torch.randn(2, 3, *HW, generator=torch.Generator().manual_seed(4))
     np.testing.assert_allclose(log_depth_of_file(out, x), log_depth_of_file(path, x), atol=1e-4)
+    # validated never: strict JSON, no Infinity for the best figure
+    training = json.loads(out.with_suffix(".json").read_text(), parse_constant=refuse)["training"]
+    assert training["best_val_abs_rel"] is None and training["samples"] == 0
+
+
+def refuse(constant: str) -> None:
+    """``json.loads`` hook: fail on NaN / Infinity, which JSON does not have."""
+    raise ValueError(f"not JSON: {constant}")

@@ -71,8 +71,9 @@ class ModelManifest:
 
 
 def write_manifest(path: str | Path, manifest: dict[str, Any]) -> None:
-    """Write a manifest's JSON (sorted keys, two-space indent)."""
-    Path(path).write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    """Write a manifest's JSON (sorted keys, two-space indent); ``ValueError`` for a NaN or an
+    infinity, which JSON cannot hold."""
+    Path(path).write_text(json.dumps(manifest, indent=2, sort_keys=True, allow_nan=False) + "\n")
 
 
 def load_manifest(path: str | Path) -> ModelManifest:
