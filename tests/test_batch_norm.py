@@ -12,7 +12,7 @@ from training.batch_norm import reestimate  # noqa: E402
 
 class PartlyFrozen(torch.nn.Module):
     """Two batch norms in a row, the first kept in eval mode while training (as
-    ``Lite0Encoder`` keeps its frozen blocks)."""
+    ``LiteEncoder`` keeps its frozen blocks)."""
 
     def __init__(self) -> None:
         super().__init__()

@@ -4,7 +4,7 @@ During training every batch norm keeps a running mean and variance with momentum
 the end they follow the last few small batches, not the data; evaluated with them, a model
 does worse than its weights allow. ``reestimate`` replaces them by the average over many
 batches of training inputs (each batch's statistics equally weighted), computed without
-gradients. Batch norms a model keeps frozen in training mode (``Lite0Encoder``'s first
+gradients. Batch norms a model keeps frozen in training mode (``LiteEncoder``'s first
 blocks, with their ImageNet statistics) are left as they are.
 """
 

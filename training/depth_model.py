@@ -1,4 +1,5 @@
-"""A light monocular 360 depth network: EfficientNet-Lite0 encoder, U-Net-style decoder.
+"""A light monocular 360 depth network: EfficientNet-Lite0 encoder (a larger Lite for its
+cost, ``bench.bench_depth_encoder``), U-Net-style decoder.
 
 Equirectangular input of any H x 2H size with H a multiple of 32. Longitude is circular: the
 input is padded by 32 columns each side with the opposite edge before the encoder (so the
@@ -13,7 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from training.backbone import Lite0Encoder
+from training.backbone import LiteEncoder
 
 SEAM_PAD = 32  # columns; a multiple of every encoder stride
 
@@ -48,11 +49,18 @@ class UpBlock(nn.Module):
 class DepthNet(nn.Module):
     """Encoder (strides 2..32) + decoder to stride 2, bilinear to full size; (N, 1, H, W) metres."""
 
-    def __init__(self, frozen_blocks: int = 5, width: int = 32, frozen_norms: bool = False) -> None:
+    def __init__(
+        self,
+        frozen_blocks: int = 5,
+        width: int = 32,
+        frozen_norms: bool = False,
+        encoder: str = "lite0",
+        pretrained: bool = True,
+    ) -> None:
         super().__init__()
         self.frozen_norms = frozen_norms  # every batch norm in eval mode, also when training
-        self.encoder = Lite0Encoder(frozen_blocks)
-        c2, c4, c8, c16, c32 = Lite0Encoder.channels
+        self.encoder = LiteEncoder(frozen_blocks, encoder, pretrained)
+        c2, c4, c8, c16, c32 = self.encoder.channels
         self.reduce = nn.Conv2d(c32, 4 * width, 1)
         self.up16 = UpBlock(4 * width, c16, 3 * width)
         self.up8 = UpBlock(3 * width, c8, 2 * width)

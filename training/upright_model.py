@@ -27,7 +27,7 @@ import torch
 from torch import nn
 
 from service.geometry import sphere
-from training.backbone import Lite0Encoder
+from training.backbone import LiteEncoder
 
 
 def cell_frames(feature_hw: tuple[int, int]) -> torch.Tensor:
@@ -82,9 +82,9 @@ class UprightNet(nn.Module):
         if head not in ("gap", "sphere") or (kind == "angles" and head != "gap"):
             raise ValueError(f"head must be 'gap' or 'sphere' ('gap' for angles). Got {head!r}.")
         self.kind, self.head = kind, head
-        self.encoder = Lite0Encoder(frozen_blocks)
+        self.encoder = LiteEncoder(frozen_blocks)
         self.dropout = nn.Dropout(dropout)
-        channels = Lite0Encoder.channels[-1]
+        channels = self.encoder.channels[-1]
         if head == "sphere":
             with torch.no_grad():
                 feature_hw = tuple(self.encoder.eval()(torch.zeros(1, 3, *input_hw))[-1].shape[2:])
