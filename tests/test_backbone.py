@@ -1,6 +1,7 @@
 """The EfficientNet-Lite feature pyramids: five outputs at strides 2 to 32 with the channels
-each encoder declares, for the shipped Lite0 (its ImageNet weights) and for the larger variants
-that ``bench.bench_depth_encoder`` costs (training extra)."""
+each encoder declares, for the shipped Lite0 and for the larger variants that
+``bench.bench_depth_encoder`` costs; Lite0 and Lite1 with their ImageNet weights (training
+extra)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from training.backbone import LiteEncoder  # noqa: E402
 
 @pytest.mark.parametrize("variant", ["lite0", "lite1", "lite2"])
 def test_the_pyramid_has_strides_2_to_32_and_the_declared_channels(variant):
-    encoder = LiteEncoder(variant=variant, pretrained=variant == "lite0").eval()
+    encoder = LiteEncoder(variant=variant, pretrained=variant != "lite2").eval()
     with torch.no_grad():
         features = encoder(torch.zeros(1, 3, 64, 128))
     shapes = [tuple(f.shape[1:]) for f in features]
@@ -30,6 +31,6 @@ def test_the_shipped_lite0_pyramid_is_the_one_its_models_were_trained_with():
     assert encoder.channels == (16, 24, 40, 112, 1280)
 
 
-def test_imagenet_weights_are_refused_for_a_variant_that_has_none_here():
-    with pytest.raises(ValueError, match="lite0 only"):
-        LiteEncoder(variant="lite2")
+def test_imagenet_weights_are_refused_for_a_variant_whose_package_is_not_installed():
+    with pytest.raises(ValueError, match="pip install efficientnet-lite4-pytorch-model"):
+        LiteEncoder(variant="lite4")

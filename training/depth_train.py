@@ -70,7 +70,9 @@ def run(args: argparse.Namespace) -> int:
         height,
         args.kind,
     )
-    model = DepthNet(frozen_blocks=args.frozen_blocks, frozen_norms=args.frozen_norms)
+    model = DepthNet(
+        frozen_blocks=args.frozen_blocks, frozen_norms=args.frozen_norms, encoder=args.encoder
+    )
     model = model.to(args.device)
     trainable = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(trainable, lr=args.lr, weight_decay=1e-4)
