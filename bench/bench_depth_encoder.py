@@ -2,14 +2,14 @@
 EfficientNet-Lite0, Lite1 and Lite2, against a real ``upright360 serve`` on loopback.
 
 Each variant is the shipped architecture (``training.depth_model.DepthNet``, the same decoder)
-with randomly initialised weights: the cost of a network does not depend on its weights, and
-no ImageNet weights ship here for Lite1 or Lite2. Each is exported with the shipped manifest's
-input size and test-time views into a copy of ``models/`` and served by its own server; the
-shipped models are served too, as a check that the random Lite0 costs what the shipped one
-does. The servers answer in alternating rounds, so that a drift of the machine hits every
-variant; each p50 (one client, 2048x1024 JPEG) is printed with its ratio to the random
-Lite0's, and the batch-1 ONNX forward of each network (one thread, also in alternating
-rounds) with its ratio too.
+with randomly initialised weights: the cost of a network does not depend on its weights (for
+their accuracy, ``train-depth --encoder``). Each is exported at the shipped model's input size
+into a copy of ``models/``, under the shipped manifest (its test-time views), and served by
+its own server; the shipped models are served too, as a check that the random Lite0 costs
+what the shipped one does. The servers answer in alternating rounds, so that a drift of the
+machine hits every variant; each p50 (one client, 2048x1024 JPEG) is printed with its ratio
+to the random Lite0's, and the batch-1 ONNX forward of each network (one thread, also in
+alternating rounds) with its ratio too.
 
     python -m bench.bench_depth_encoder --image ROOM [--requests 10] [--rounds 3]
 
@@ -34,22 +34,19 @@ from bench.timing import median_ms
 from service.inference.manifest import load_manifest
 from tests.server import ROOT, running_server
 from training.depth_model import DepthNet
-from training.export import export_depth
+from training.export import export_onnx
 
 VARIANTS = ("lite0", "lite1", "lite2")
 
 
 def models_with_depth(out: Path, variant: str) -> Path:
-    """A copy of ``models/`` whose depth model is ``DepthNet`` on ``variant``, random weights,
-    exported with the shipped manifest's input size and views."""
-    shipped = load_manifest(ROOT / "models" / "depth.json")
+    """A copy of ``models/`` whose depth network is ``DepthNet`` on ``variant`` with random
+    weights, exported at the shipped manifest's input size (the manifest kept)."""
     shutil.copytree(ROOT / "models", out)
+    shipped = load_manifest(out / "depth.json")
     torch.manual_seed(0)
     model = DepthNet(encoder=variant, pretrained=False).eval()
-    hw = (shipped.input.height, shipped.input.width)
-    state = {"samples": 0, "best": float("inf"), "history": [], "exported": "last"}
-    metrics = {"abs_rel": 1.0, "abs_rel_unscaled": 10.0}  # no figure: metric stays false
-    export_depth(model, out / "depth.onnx", hw, state, metrics, 1.0, shipped.output["views"])
+    export_onnx(model, shipped.path, (shipped.input.height, shipped.input.width), "depth")
     return out
 
 

@@ -79,10 +79,12 @@ def _training_record(state: dict, best_key: str) -> dict:
     """The manifest's ``training`` block: samples trained, the best checkpoint's figure and
     the samples at which it was reached (both null before any validation: JSON has no
     infinity)."""
-    best = state["best"] if math.isfinite(state["best"]) else None
-    history = state.get("history", []) if best is not None else []
-    best_at = next((r["samples"] for r in history if best in r.values()), None)
-    return {"samples": state["samples"], best_key: best, "best_at_samples": best_at}
+    if not math.isfinite(state["best"]):  # never validated
+        return {"samples": state["samples"], best_key: None, "best_at_samples": None}
+    best_at = next(
+        (r["samples"] for r in state.get("history", []) if state["best"] in r.values()), None
+    )
+    return {"samples": state["samples"], best_key: state["best"], "best_at_samples": best_at}
 
 
 def export_depth(
