@@ -39,6 +39,7 @@ import httpx
 import numpy as np
 
 from bench.timing import median_ms
+from service.api.responses import aligned_file
 from service.api.settings import Settings
 from service.evaluation import poses
 from service.geometry import resample, sphere
@@ -46,7 +47,8 @@ from service.inference import preprocess
 from service.inference.depth import DepthEstimator
 from service.inference.sessions import MIN_SPLIT_BATCH
 from service.inference.upright import UprightEstimator
-from service.io import codecs
+from service.io import codecs, metadata, partial
+from service.io.decode import decode_panorama
 from service.synthetic import describe, generate, render
 from tests.server import ROOT, running_server
 
@@ -97,6 +99,22 @@ def floor_parts(body: bytes, repeats: int = 15) -> dict[str, float]:
         "depth forwards of its views": depth_rounds(depth.views) * forward,
         "remap": median_ms(lambda: cv2.remap(image, *maps, cv2.INTER_LINEAR), repeats),
     }
+
+
+def metadata_ms(body: bytes, repeats: int = 30) -> tuple[float, float]:
+    """What the Photo Sphere metadata adds to a request on ``body`` (a JPEG without XMP),
+    medians in ms: reading its metadata blocks and cropped area at decoding, and writing the
+    metadata into the aligned JPEG (``aligned_file`` less the plain encode)."""
+    decoded = decode_panorama(body, Settings().decode_limits())
+    up = np.array([0.0, 0.0, 1.0])
+
+    def read() -> None:
+        found = metadata.read_metadata(body, "jpeg")
+        partial.cropped_area(found.photo_sphere, (decoded.width, decoded.height))
+
+    plain = median_ms(lambda: codecs.encode_image(decoded.image, ".jpg"), repeats)
+    written = median_ms(lambda: aligned_file(decoded, decoded.image, up, "jpeg", False), repeats)
+    return median_ms(read, repeats), written - plain
 
 
 def depth_rounds(views: int) -> int:
@@ -213,6 +231,11 @@ def main() -> None:
     )
     parts = floor_parts(body)
     print("floors, one thread: " + ", ".join(f"{k} {v:.1f} ms" for k, v in parts.items()))
+    read_ms, write_ms = metadata_ms(body)
+    print(
+        f"Photo Sphere metadata of this JPEG (no XMP): read {read_ms:.3f} ms, written on the "
+        f"aligned JPEG {write_ms:.3f} ms, {read_ms + write_ms:.2f} ms per request"
+    )
     upright_floor = parts["decode"] + parts["upright forward"]
     pipeline_floor = upright_floor + parts["depth forward"] + 2 * parts["remap"]
     views_floor = pipeline_floor - parts["depth forward"] + parts["depth forwards of its views"]
@@ -255,7 +278,10 @@ def main() -> None:
                 ):
                     old = statistics.median(latencies(old_url, path, data, args.requests))
                     ratio = statistics.median(new) / old
-                    print(f"baseline {label}: p50 {old:7.1f} ms; this checkout {ratio:.2f}x it")
+                    print(
+                        f"baseline {label}: p50 {old:7.1f} ms; this checkout {ratio:.2f}x it "
+                        f"({statistics.median(new) - old:+.1f} ms)"
+                    )
         rounds: dict[int, list[tuple[float, ...]]] = {1: [], 4: []}
         for _ in range(args.rounds):  # alternating, so that a drift of the machine hits both
             for clients, measured in rounds.items():

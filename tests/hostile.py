@@ -17,7 +17,7 @@ import numpy as np
 from PIL import Image
 
 from service.geometry import resample, sphere
-from service.io import codecs
+from service.io import codecs, metadata, xmp
 from service.synthetic import generate
 
 MAX_UPLOAD_BYTES = 4_000_000
@@ -109,6 +109,87 @@ def exif_jpeg(rgb: np.ndarray, orientation: int) -> bytes:
 
 def image_case(name: str, data: bytes, status: int, code: str | None, part: str = "pano"):
     return Case(name, status, code, files=[("image", (part, data, "application/octet-stream"))])
+
+
+def gpano(**properties: str) -> bytes:
+    """An XMP packet with GPano properties given as attribute text."""
+    attributes = "".join(f' GPano:{key}="{value}"' for key, value in properties.items())
+    return (
+        f'<x:xmpmeta xmlns:x="adobe:ns:meta/"><rdf:RDF xmlns:rdf="{xmp.RDF_NS}">'
+        f'<rdf:Description xmlns:GPano="{xmp.GPANO_NS}"{attributes}/></rdf:RDF></x:xmpmeta>'
+    ).encode()
+
+
+def with_xmp(encoded: bytes, image_format: str, packet: bytes) -> bytes:
+    return metadata.embed_metadata(encoded, image_format, None, None, packet)
+
+
+def extended_xmp_jpeg(jpeg: bytes, declared: int) -> bytes:
+    """A JPEG whose main XMP names an Extended XMP that declares ``declared`` bytes."""
+    guid = "F" * 32
+    main = gpano().replace(
+        b"<rdf:Description",
+        f'<rdf:Description xmlns:xmpNote="{xmp.XMP_NOTE_NS}" '
+        f'xmpNote:HasExtendedXMP="{guid}"'.encode(),
+    )
+    data = with_xmp(jpeg, "jpeg", main)
+    body = metadata.EXTENDED_XMP_PREFIX + guid.encode() + struct.pack(">II", declared, 0) + b"<x/>"
+    return data[:2] + b"\xff\xe1" + struct.pack(">H", len(body) + 2) + body + data[2:]
+
+
+def xmp_cases() -> list[Case]:
+    """Hostile and odd Photo Sphere XMP: ignored with a note (the image answered as it is), 422
+    ``invalid_cropped_area`` where the GPano fields cannot place the image, 422
+    ``corrupt_image`` where the header reader itself refuses a compressed text bomb."""
+    rgb = panorama()
+    jpeg, png = codecs.encode_image(rgb, ".jpg"), codecs.encode_image(rgb, ".png")
+    webp = codecs.encode_image(rgb, ".webp")
+    laughs = b'<!DOCTYPE x [<!ENTITY a0 "' + b"a" * 64 + b'">'
+    for k in range(1, 9):  # a8 expands to 64 x 10^8 bytes
+        laughs += f'<!ENTITY a{k} "{f"&a{k - 1};" * 10}">'.encode()
+    laughs += b"]><x>&a8;</x>"
+    external = b'<!DOCTYPE x [<!ENTITY e SYSTEM "file:///etc/passwd">]><x>&e;</x>'
+    inflating = zlib.compress(b"<x>" + b" " * (16 << 20) + b"</x>")
+    bomb_itxt = chunk(b"iTXt", metadata.PNG_XMP_KEYWORD + b"\x00\x01\x00\x00\x00" + inflating)
+    ihdr_end = 8 + 25
+    rows = [
+        ("xmp entity expansion", with_xmp(jpeg, "jpeg", laughs), 200, None),
+        ("xmp external entity", with_xmp(png, "png", external), 200, None),
+        ("xmp malformed", with_xmp(webp, "webp", b"<x:xmpmeta><rdf:RDF>"), 200, None),
+        ("xmp huge in png", with_xmp(png, "png", b"<x>" + b" " * (2 << 20) + b"</x>"), 200, None),
+        # Pillow's header reader refuses text chunks inflating past its limit
+        ("xmp zlib bomb in png", png[:ihdr_end] + bomb_itxt + png[ihdr_end:], 422, "corrupt_image"),
+        ("extended xmp declaring 1 GB", extended_xmp_jpeg(jpeg, 1 << 30), 200, None),
+        (
+            "xmp with a pose out of range",
+            with_xmp(jpeg, "jpeg", gpano(PosePitchDegrees="1e999")),
+            200,
+            None,
+        ),
+        (
+            "cropped area outside its panorama",
+            with_xmp(
+                jpeg,
+                "jpeg",
+                gpano(
+                    FullPanoWidthPixels="256",
+                    FullPanoHeightPixels="128",
+                    CroppedAreaImageWidthPixels="256",
+                    CroppedAreaImageHeightPixels="128",
+                    CroppedAreaTopPixels="64",
+                ),
+            ),
+            422,
+            "invalid_cropped_area",
+        ),
+        (
+            "full panorama not 2:1",
+            with_xmp(jpeg, "jpeg", gpano(FullPanoWidthPixels="900", FullPanoHeightPixels="128")),
+            422,
+            "invalid_cropped_area",
+        ),
+    ]
+    return [image_case(*row) for row in rows]
 
 
 def cases() -> list[Case]:
@@ -240,7 +321,7 @@ def cases() -> list[Case]:
             headers={"Content-Type": "multipart/form-data; boundary=expected"},
         ),
     ]
-    return corpus
+    return corpus + xmp_cases()
 
 
 ENDPOINTS = ("/upright", "/depth", "/pipeline")

@@ -33,7 +33,15 @@ def test_upright_answers_with_the_schema_and_its_timings(app_client, room_jpeg):
     v = sphere.pitch_roll_to_vector(25.0, 10.0)
     assert sphere.angular_error_deg(np.array(body["upright"]), v) < 1.0
     assert set(body["timings_ms"]) == {"decode", "upright", "refine"}
-    assert body["input"] == {"width": 512, "height": 256, "format": "jpeg", "notes": []}
+    assert body["input"] == {
+        "width": 512,
+        "height": 256,
+        "format": "jpeg",
+        "notes": [],
+        "photo_sphere": None,
+        "partial": False,
+    }
+    assert body["source"] == "image" and body["metadata_pose"] is None
     np.testing.assert_allclose(np.array(body["rotation"]) @ body["upright"], [0, 0, 1], atol=1e-9)
     assert body["refined"] and body["spread_deg"] is None  # the lines refined one CNN view
 

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import io
 import json
+import shutil
+import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -56,6 +58,21 @@ def tilted_file(tmp_path_factory) -> Path:
     v = sphere.pitch_roll_to_vector(25.0, -12.0)
     path = tmp_path_factory.mktemp("page") / "tilted.jpg"
     codecs.write_image(path, resample.rotate(room, sphere.align_rotation(v).T))
+    pitch, roll = sphere.vector_to_photo_sphere_pose(v)  # the camera's pose, as a Theta writes it
+    assert shutil.which("exiftool"), "the page tests need exiftool (see .ci/run)"
+    subprocess.run(
+        [
+            "exiftool",
+            "-q",
+            "-overwrite_original",
+            f"-XMP-GPano:PosePitchDegrees={pitch}",
+            f"-XMP-GPano:PoseRollDegrees={roll}",
+            "-XMP-GPano:PoseHeadingDegrees=40",
+            "-XMP-GPano:InitialViewHeadingDegrees=100",
+            str(path),
+        ],
+        check=True,
+    )
     return path
 
 
@@ -92,6 +109,10 @@ def test_a_dropped_panorama_shows_the_api_answer_and_its_views(browser_and_url, 
     facts = page.inner_text("#facts")
     assert ", ".join(f"{x:.4f}" for x in api["upright"]) in facts
     assert f"{api['tilt_deg']:.2f}°" in facts and f"{api['confidence']:.3f}" in facts
+    source = page.inner_text("dd[data-field='vector from']")
+    assert source.startswith("the image, ") and "from the file's pose (pitch 25.00°" in source
+    # the viewer opens where the aligned image's written XMP says: 60 degrees right of centre
+    assert json.loads(page.get_attribute("#sphere", "data-view"))["lon"] == 240
     assert drawn(page, "#sphere") > 5.0  # the 360 viewer shows the panorama
     assert drawn(page, "#depth") > 5.0 and drawn(page, "#horizon") > 0.5
     unit = " m" if api["depth_metric"] else " (relative)"  # as the depth manifest says

@@ -22,6 +22,7 @@ INPUT_STATUS = {
     "not_equirectangular": 422,
     "corrupt_image": 422,
     "invalid_upright": 422,
+    "invalid_cropped_area": 422,
     "invalid_request": 422,
 }
 

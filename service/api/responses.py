@@ -13,16 +13,22 @@ import secrets
 
 import numpy as np
 
-from service.api.schemas import EncodedImage, InputInfo, PipelineResponse, UprightResponse
+from service.api.schemas import (
+    EncodedImage,
+    InputInfo,
+    PipelineResponse,
+    UprightResponse,
+)
 from service.geometry import mesh, pointcloud, sphere
 from service.geometry.vanishing import Refinement
-from service.io import codecs, pixels
+from service.io import codecs, metadata, pixels, xmp
 from service.io.decode import DecodedImage
 from service.pipeline.depth import PipelineResult
+from service.pipeline.photo_sphere import metadata_pose, output_photo_sphere, pose_fields
 from service.pipeline.upright import UprightResult
 
-MEDIA_TYPES = {"jpeg": "image/jpeg", "png": "image/png"}
-EXTENSIONS = {"jpeg": ".jpg", "png": ".png"}
+MEDIA_TYPES = {"jpeg": "image/jpeg", "png": "image/png", "webp": "image/webp"}
+EXTENSIONS = {"jpeg": ".jpg", "png": ".png", "webp": ".webp"}
 EXR_MEDIA_TYPE = "image/x-exr"
 PLY_MEDIA_TYPE = "application/x-ply"
 GLB_MEDIA_TYPE = "model/gltf-binary"
@@ -55,15 +61,26 @@ def refinement_fields(refinement: Refinement | None) -> dict[str, bool | int | s
 
 def input_info(decoded: DecodedImage) -> InputInfo:
     """The upload as received, and what the service changed about it."""
+    found = decoded.metadata.photo_sphere
     return InputInfo(
-        width=decoded.width, height=decoded.height, format=decoded.format, notes=decoded.notes
+        width=decoded.width,
+        height=decoded.height,
+        format=decoded.format,
+        notes=decoded.notes,
+        photo_sphere=found,
+        partial=decoded.valid is not None,
     )
 
 
 def upright_fields(
-    decoded: DecodedImage, v: np.ndarray, result: UprightResult | None, timings: dict
+    decoded: DecodedImage,
+    v: np.ndarray,
+    result: UprightResult | None,
+    timings: dict,
+    source: str = "image",
 ) -> dict:
-    """The fields shared by /upright and /pipeline for an up vector (estimated or given)."""
+    """The fields shared by /upright and /pipeline for an up vector (estimated, or given by
+    the caller or the file: ``source``)."""
     estimate = result.estimate if result else None
     return {
         **vector_fields(v),
@@ -71,21 +88,47 @@ def upright_fields(
         "spread_deg": estimate.spread_deg if estimate else None,
         "flipped_suspect": result.flipped_suspect if result else False,
         **refinement_fields(result.refinement if result else None),
-        "model": estimate.model if estimate else "caller",
+        "model": estimate.model if estimate else ("metadata" if source == "metadata" else "caller"),
         "orientation": result.orientation if result else None,
         "abstained": result.abstained if result else False,
         "abstain_reason": result.abstain_reason if result else None,
+        **pose_fields(metadata_pose(decoded.metadata.photo_sphere), v, source),
         "input": input_info(decoded),
         "timings_ms": timings,
     }
 
 
 def upright_response(
-    decoded: DecodedImage, result: UprightResult, decode_ms: float
+    decoded: DecodedImage,
+    result: UprightResult | None,
+    decode_ms: float,
+    v: np.ndarray | None = None,
 ) -> UprightResponse:
-    """The /upright answer."""
+    """The /upright answer: of an estimate, or (``result`` None) of the file's pose ``v``."""
+    if result is None:
+        fields = upright_fields(decoded, v, None, {"decode": decode_ms}, "metadata")
+        return UprightResponse(**fields)
     timings = {"decode": decode_ms, **result.timings_ms}
     return UprightResponse(**upright_fields(decoded, result.vector, result, timings))
+
+
+def aligned_file(
+    decoded: DecodedImage,
+    image: np.ndarray,
+    output_vector: np.ndarray | None,
+    image_format: str,
+    keep_location: bool,
+) -> tuple[bytes, list[str]]:
+    """An aligned ``image`` encoded as ``image_format`` (``jpeg``, ``png``, ``webp``) with its
+    metadata: the Photo Sphere XMP of the output (``photo_sphere.output_photo_sphere``; its up
+    vector ``output_vector``), the input's EXIF (orientation 1; GPS only with
+    ``keep_location``) and ICC profile. Returns the bytes and notes on what was not kept."""
+    encoded_image = codecs.encode_image(image, EXTENSIONS[image_format])
+    found = decoded.metadata
+    exif, note = metadata.output_exif(found.exif, keep_location)
+    packet = xmp.write_packet(output_photo_sphere(found.photo_sphere, image.shape, output_vector))
+    written = metadata.embed_metadata(encoded_image, image_format, exif, found.icc, packet)
+    return written, [note] if note else []
 
 
 def encoded(media_type: str, shape: tuple[int, ...], data: bytes | None) -> EncodedImage:
@@ -106,7 +149,11 @@ def pipeline_response(
     """The /pipeline answer; ``aligned`` and ``depth_exr`` None leave their ``data`` empty."""
     return PipelineResponse(
         **upright_fields(
-            decoded, result.vector, result.upright, {"decode": decode_ms, **result.timings_ms}
+            decoded,
+            result.vector,
+            result.upright,
+            {"decode": decode_ms, **result.timings_ms},
+            result.source,
         ),
         applied=result.applied,
         applied_reason=result.applied_reason,

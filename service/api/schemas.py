@@ -6,9 +6,12 @@ from typing import Literal
 
 from pydantic import BaseModel, Field
 
+from service.io.xmp import PhotoSphere
+
 ModelChoice = Literal["vectorup", "anglesup"]
-ImageFormat = Literal["jpeg", "png"]
+ImageFormat = Literal["jpeg", "png", "webp"]
 Orientation = Literal["upright", "any"]
+MetadataUse = Literal["prior", "use", "ignore"]
 PointFrame = Literal["camera", "gravity"]
 
 
@@ -28,6 +31,23 @@ class InputInfo(BaseModel):
     height: int
     format: str = Field(description="jpeg, png, webp or tiff")
     notes: list[str] = Field(description="changes made to the input, e.g. 'alpha channel dropped'")
+    photo_sphere: PhotoSphere | None = Field(
+        None, description="the file's Photo Sphere XMP; null where it has none"
+    )
+    partial: bool = Field(
+        False,
+        description="a partial photo sphere placed in its full canvas (its cropped area): "
+        "the answer is in the full canvas, depth 0 outside the captured part",
+    )
+
+
+class MetadataPoseInfo(BaseModel):
+    """A camera pose from the file (GPano, degrees: heading clockwise from north, pitch above
+    the horizon, roll turning the horizon counterclockwise; docs/conventions.md)."""
+
+    heading_deg: float | None
+    pitch_deg: float
+    roll_deg: float
 
 
 class UprightResponse(BaseModel):
@@ -61,10 +81,27 @@ class UprightResponse(BaseModel):
         description="name of the model's manifest (e.g. vectorup-int8, anglesup), or caller "
         "(the vector was given)"
     )
-    orientation: Orientation | None = Field(
+    orientation: Literal["upright", "any", "metadata"] | None = Field(
         description="the orientation prior that weighed the axis decision: upright (captures "
-        "close to level, the default) or any (every orientation equally likely); null where "
-        "no decision was made (refine=false, or the caller gave the vector)"
+        "close to level, the default), any (every orientation equally likely) or metadata "
+        "(centred on the file's pose); null where no decision was made (refine=false, or the "
+        "vector was given)"
+    )
+    source: Literal["request", "metadata", "image"] = Field(
+        description="where upright came from: the caller's upright, the file's pose "
+        "(metadata=use), or the image"
+    )
+    metadata_pose: MetadataPoseInfo | None = Field(
+        description="the camera pose the file's Photo Sphere XMP gives; null without one"
+    )
+    metadata_upright: list[float] | None = Field(
+        description="the up vector of metadata_pose, [x, y, z]; null without one"
+    )
+    metadata_angle_deg: float | None = Field(
+        description="angle between an answer from the image and metadata_upright, degrees"
+    )
+    metadata_disagrees: bool = Field(
+        description="the image's answer lies over 3 degrees from the file's pose"
     )
     abstained: bool = Field(
         description="the evidence did not clearly favour one answer under the prior: upright "
@@ -82,7 +119,7 @@ class HealthResponse(BaseModel):
 class EncodedImage(BaseModel):
     """A binary result inside JSON."""
 
-    media_type: str = Field(description="image/jpeg, image/png or image/x-exr")
+    media_type: str = Field(description="image/jpeg, image/png, image/webp or image/x-exr")
     width: int
     height: int
     data: str = Field(description="base64 of the encoded file")

@@ -90,6 +90,11 @@ class Settings(BaseSettings):
         description="the camera's height above the floor, metres, where a /pipeline request "
         "gives none: depth in metres from the floor",
     )
+    keep_location: bool = Field(
+        False,
+        description="carry the input's EXIF GPS position into aligned images (off: aligned "
+        "images of homes are often shared, and where a home is should not leak with them)",
+    )
     api_key: SecretStr | None = Field(
         None,
         description="when set, every endpoint but /healthz and /readyz needs it in X-API-Key",

@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from service import __version__
-from service.api.responses import exr_attributes, pipeline_response, scene_mesh
+from service.api.responses import aligned_file, exr_attributes, pipeline_response, scene_mesh
 from service.api.settings import Settings
 from service.cli.batch import add_glb_options, add_metric_options, input_files
 from service.errors import InputError
@@ -41,6 +41,7 @@ from service.pipeline.depth import DEFAULT_THRESHOLD_DEG
 from service.pipeline.engine import UPRIGHT_CHOICES, Engine, PipelineOptions, UprightOptions
 from service.pipeline.metric import DEFAULT_CAMERA_HEIGHT_M
 from service.pipeline.orientation import DEFAULT_ORIENTATION, ORIENTATIONS
+from service.pipeline.photo_sphere import metadata_pose
 
 RAY_HINT = "the Ray engine needs the ray extra: pip install -e '.[ray]'"
 TABLE_HINT = "the results table needs pyarrow: pip install -e '.[ray]'"
@@ -108,8 +109,12 @@ def process_one(engine: Engine, settings: Settings, job: Job, path: str, name: s
             job.threshold_deg,
             camera_height_m=job.camera_height_m,
         )
-        result = engine.run_pipeline(decoded.image, options)
-        aligned = codecs.encode_image(result.aligned_image, ".jpg")
+        pose = metadata_pose(decoded.metadata.photo_sphere)
+        result = engine.run_pipeline(decoded.image, options, pose, decoded.valid)
+        aligned, notes = aligned_file(
+            decoded, result.aligned_image, result.output_vector, "jpeg", settings.keep_location
+        )
+        decoded.notes.extend(notes)
         exr = codecs.encode_depth_exr(
             result.depth, settings.exr_mantissa_bits, exr_attributes(result)
         )

@@ -2,12 +2,12 @@
 
 For every input ``NAME.ext`` the command writes into ``--out``:
 ``NAME.json`` (the API's JSON answer, without the base64 images), ``NAME.aligned.jpg``
-(upright with ``--aligned``, pipeline), ``NAME.depth.exr`` (float32, channel Y: metres
-where the JSON says ``depth_metric``) and ``NAME.depth.png`` (colour preview) for depth and
-pipeline, with ``--ply`` a coloured point cloud (``camera``: the input's frame; ``gravity``:
-the aligned frame, z up) and with ``--glb`` a textured glTF mesh, upright in the gravity frame
-(``geometry.mesh``). In process, the same engine and response builder as the HTTP service
-answer.
+(upright with ``--aligned``, pipeline; with its Photo Sphere XMP, EXIF and ICC profile),
+``NAME.depth.exr`` (float32, channel Y: metres where the JSON says ``depth_metric``) and
+``NAME.depth.png`` (colour preview) for depth and pipeline, with ``--ply`` a coloured point
+cloud (``camera``: the input's frame; ``gravity``: the aligned frame, z up) and with ``--glb``
+a textured glTF mesh, upright in the gravity frame (``geometry.mesh``). In process, the same
+engine and response builder as the HTTP service answer.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from service.api.client import UprightClient
 from service.api.responses import (
+    aligned_file,
     exr_attributes,
     gltf_scene,
     pipeline_response,
@@ -44,6 +45,7 @@ from service.pipeline.engine import (
 )
 from service.pipeline.metric import DEFAULT_CAMERA_HEIGHT_M
 from service.pipeline.orientation import DEFAULT_ORIENTATION, ORIENTATIONS
+from service.pipeline.photo_sphere import DEFAULT_METADATA_USE, METADATA_USES, metadata_pose
 
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
 
@@ -78,15 +80,27 @@ class LocalRunner:
         start = time.perf_counter()
         decoded = decode_panorama(path.read_bytes(), self.settings.decode_limits())
         decode_ms = (time.perf_counter() - start) * 1000.0
-        image = decoded.image
+        image, valid = decoded.image, decoded.valid
+        pose = metadata_pose(decoded.metadata.photo_sphere)
         options = UprightOptions(
-            args.model, not args.no_augment, not args.no_refine, args.orientation
+            args.model, not args.no_augment, not args.no_refine, args.orientation, args.metadata
         )
+        keep_location = self.settings.keep_location
         if args.command == "upright":
-            result = self.engine.estimate_upright(image, options)
-            yield "json", upright_response(decoded, result, decode_ms).model_dump()
+            v, _ = self.engine.upright_source(options, None, pose)
+            result = None
+            if v is None:
+                result = self.engine.estimate_upright(image, options, pose=pose, valid=valid)
+            yield "json", upright_response(decoded, result, decode_ms, v).model_dump()
             if args.aligned:
-                yield "aligned", self.engine.align_estimate(image, result)
+                abstained = result is not None and result.abstained
+                aligned = (
+                    image
+                    if abstained
+                    else self.engine.align(image, v if result is None else result.vector)
+                )
+                up = None if abstained else np.array([0.0, 0.0, 1.0])
+                yield "aligned", aligned_file(decoded, aligned, up, "jpeg", keep_location)[0]
         elif args.command == "depth":
             yield "depth", (self.engine.estimate_depth(image).depth, None)
         else:
@@ -97,10 +111,14 @@ class LocalRunner:
                 parse_upright_vector(args.upright),
                 None if args.relative else args.camera_height,
             )
-            result = self.engine.run_pipeline(image, pipeline)
+            result = self.engine.run_pipeline(image, pipeline, pose, valid)
+            aligned, notes = aligned_file(
+                decoded, result.aligned_image, result.output_vector, "jpeg", keep_location
+            )
+            decoded.notes.extend(notes)
             body = pipeline_response(decoded, result, args.threshold, decode_ms, "jpeg", None, None)
             yield "json", body.model_dump(exclude={"aligned_image", "depth"})
-            yield "aligned", result.aligned_image
+            yield "aligned", aligned
             yield "depth", (result.depth, exr_attributes(result))
             in_aligned_frame = result.depth_in_aligned_frame
             colours = result.aligned_image if in_aligned_frame else image
@@ -120,12 +138,13 @@ class RemoteRunner:
             "augment": not args.no_augment,
             "refine": not args.no_refine,
             "orientation": args.orientation,
+            "metadata": args.metadata,
         }
         if args.command == "upright":
             result = self.client.upright(path, **options)
             yield "json", result.model_dump()
             if args.aligned:
-                yield "aligned", codecs.decode_image(self.client.aligned_image(path, **options))
+                yield "aligned", self.client.aligned_image(path, **options)
         elif args.command == "depth":
             yield "depth", (codecs.decode_depth_exr(self.client.depth(path)), None)
         else:
@@ -138,10 +157,11 @@ class RemoteRunner:
                 camera_height_m=args.camera_height,
                 **options,
             )
-            aligned = codecs.decode_image(base64.b64decode(result.aligned_image.data))
+            aligned_bytes = base64.b64decode(result.aligned_image.data)
+            aligned = codecs.decode_image(aligned_bytes)
             depth = codecs.decode_depth_exr(base64.b64decode(result.depth.data))
             yield "json", result.model_dump(exclude={"aligned_image", "depth"})
-            yield "aligned", aligned
+            yield "aligned", aligned_bytes
             yield "depth", (depth, None)
             in_aligned_frame = result.applied and not result.derotated
             colours = aligned if in_aligned_frame else codecs.read_image(path)
@@ -172,8 +192,8 @@ def run(args: argparse.Namespace) -> int:
 def _write(out: Path, stem: str, kind: str, value: object, args: argparse.Namespace) -> None:
     if kind == "json":
         (out / f"{stem}.json").write_text(json.dumps(value, indent=2))
-    elif kind == "aligned":
-        codecs.write_image(out / f"{stem}.aligned.jpg", value)
+    elif kind == "aligned":  # the encoded JPEG with its metadata
+        (out / f"{stem}.aligned.jpg").write_bytes(value)
     elif kind == "depth":  # (depth, EXR header attributes or None)
         depth, attributes = value
         codecs.write_depth_exr(out / f"{stem}.depth.exr", depth, attributes)
@@ -230,6 +250,13 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
             choices=ORIENTATIONS,
             default=DEFAULT_ORIENTATION,
             help="the prior over the camera's pose (upright: level or handheld captures)",
+        )
+        p.add_argument(
+            "--metadata",
+            choices=METADATA_USES,
+            default=DEFAULT_METADATA_USE,
+            help="a pose in the file's Photo Sphere XMP: the prior's centre, used as it is, or "
+            "ignored",
         )
         if name == "upright":
             p.add_argument("--aligned", action="store_true", help="also write the aligned image")

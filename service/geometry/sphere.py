@@ -141,6 +141,23 @@ def vector_to_pitch_roll(v: np.ndarray | list[float] | tuple[float, ...]) -> tup
     return math.degrees(math.atan2(x, math.hypot(y, z))), roll
 
 
+def photo_sphere_pose_to_vector(pitch_deg: float, roll_deg: float) -> np.ndarray:
+    """The up vector of a camera whose Photo Sphere pose (``GPano:PosePitchDegrees``,
+    ``PoseRollDegrees``: aircraft angles, pitch raising the image centre above the horizon,
+    roll turning the horizon counterclockwise in the image) is given, in degrees:
+    (sin p, sin r cos p, cos r cos p), so the pose's roll is minus this frame's."""
+    return pitch_roll_to_vector(pitch_deg, -roll_deg)
+
+
+def vector_to_photo_sphere_pose(
+    v: np.ndarray | list[float] | tuple[float, ...],
+) -> tuple[float, float]:
+    """(pitch, roll) of the Photo Sphere pose with up vector ``v``, degrees: pitch in
+    [-90, 90], roll in (-180, 180]."""
+    pitch, roll = vector_to_pitch_roll(v)
+    return pitch, 180.0 if roll == 180.0 else (-roll + 0.0)
+
+
 def fibonacci_upright_vectors(n: int) -> np.ndarray:
     """``n`` unit vectors spread almost evenly over the sphere (Fibonacci lattice), (n, 3).
 

@@ -120,6 +120,25 @@ class LineSegments:
         return len(self.lengths)
 
 
+VALID_MARGIN_DEG = 2.0  # segments this close to a partial panorama's uncaptured part are dropped
+
+
+def segments_within(segments: LineSegments, valid: np.ndarray) -> LineSegments:
+    """The ``segments`` whose middles lie in a partial panorama's captured part (``valid``,
+    H x 2H bool) at least ``VALID_MARGIN_DEG`` from its edge: the edge of the capture is a
+    line of the canvas, not of the scene."""
+    height = valid.shape[0]
+    margin = max(1, round(VALID_MARGIN_DEG * height / 180.0))
+    kernel = np.ones((2 * margin + 1, 2 * margin + 1), np.uint8)
+    inner = cv2.erode(valid.astype(np.uint8), kernel) > 0
+    lam, phi = sphere.direction_to_lonlat(segments.midpoints)
+    u, r = sphere.lonlat_to_pixel(lam, phi, valid.shape[1], height)
+    columns = np.rint(u).astype(int) % valid.shape[1]
+    rows = np.clip(np.rint(r).astype(int), 0, height - 1)
+    keep = inner[rows, columns]
+    return LineSegments(*(getattr(segments, f.name)[keep] for f in fields(LineSegments)))
+
+
 @dataclass(frozen=True)
 class Refinement:
     """The outcome of ``refine_upright``.

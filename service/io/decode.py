@@ -7,7 +7,8 @@ truncated, non-finite pixels). The byte size of an upload is the API's concern (
 while reading). Every accepted kind becomes grey or RGB, uint8 or uint16; what is changed is
 reported in ``notes``: alpha dropped, an EXIF orientation applied, the first of several frames
 used, float pixels converted to 16 bit (and clipped to 0..1), a one-pixel aspect fix by
-resizing.
+resizing. A partial photo sphere (GPano cropped-area fields, ``io.partial``) is placed in its
+full canvas, ``valid`` marking the captured part; the checks then apply to the canvas.
 """
 
 from __future__ import annotations
@@ -18,8 +19,9 @@ import cv2
 import numpy as np
 
 from service.errors import InputError
-from service.io import codecs, pixels
+from service.io import codecs, partial, pixels
 from service.io.header import read_header
+from service.io.metadata import ImageMetadata, read_metadata
 
 JPEG_END = b"\xff\xd9"
 # EXIF orientation -> (transpose first, then flip code of cv2.flip or None): how to show it
@@ -46,13 +48,19 @@ class DecodeLimits:
 @dataclass
 class DecodedImage:
     """A decoded H x 2H panorama (grey or RGB, uint8 or uint16) and what was done to it;
-    ``width`` x ``height`` is the upload's own size, as a viewer shows it."""
+    ``width`` x ``height`` is the upload's own size, as a viewer shows it. ``metadata``: the
+    file's EXIF, ICC profile and Photo Sphere properties; ``valid``: for a partial panorama,
+    which pixels of the full canvas ``image`` were captured (None: all), and ``area``
+    where."""
 
     image: np.ndarray
     format: str
     width: int
     height: int
     notes: list[str] = field(default_factory=list)
+    metadata: ImageMetadata = field(default_factory=ImageMetadata)
+    valid: np.ndarray | None = None
+    area: partial.CroppedArea | None = None
 
 
 def oriented(image: np.ndarray, orientation: int) -> np.ndarray:
@@ -72,7 +80,9 @@ def decode_panorama(data: bytes, limits: DecodeLimits) -> DecodedImage:
     if not data:
         raise InputError("empty_upload", "the uploaded image is empty")
     header = read_header(data)
-    width, height = header.shown_size
+    metadata = read_metadata(data, header.format)
+    area = partial.cropped_area(metadata.photo_sphere, header.shown_size)
+    width, height = (area.full_width, area.full_height) if area else header.shown_size
     if width > limits.max_width or height > limits.max_height:
         raise InputError(
             "image_too_large",
@@ -96,11 +106,11 @@ def decode_panorama(data: bytes, limits: DecodeLimits) -> DecodedImage:
         image = codecs.decode_image(data)
     except ValueError as exc:
         raise InputError("corrupt_image", "the image data could not be decoded") from exc
-    notes = []
+    notes = list(metadata.notes)
     if header.orientation != 1:
         image = oriented(image, header.orientation)
         notes.append(f"EXIF orientation {header.orientation} applied")
-    if image.shape[1] != width or image.shape[0] != height:
+    if image.shape[1::-1] != header.shown_size:
         raise InputError("corrupt_image", "decoded size differs from the header")
     if header.frames > 1:
         notes.append(f"the first of {header.frames} frames used")
@@ -111,10 +121,20 @@ def decode_panorama(data: bytes, limits: DecodeLimits) -> DecodedImage:
         image = _float_to_16bit(image, notes)
     if image.dtype not in (np.uint8, np.uint16):
         raise InputError("unsupported_format", f"pixel type {image.dtype} is not supported")
-    if width != 2 * height:
+    valid = None
+    if area is not None:
+        image, valid = partial.place(image, area)
+        notes.append(
+            f"partial panorama placed at left {area.left}, top {area.top} of its "
+            f"{area.full_width}x{area.full_height} canvas; the rest is invalid"
+        )
+    elif width != 2 * height:
         image = pixels.resize_image(image, (height, 2 * height))
         notes.append(f"resized from {width}x{height} to {2 * height}x{height} to be exactly 2:1")
-    return DecodedImage(image, header.format, width, height, notes)
+    shown_width, shown_height = header.shown_size
+    return DecodedImage(
+        image, header.format, shown_width, shown_height, notes, metadata, valid, area
+    )
 
 
 def _float_to_16bit(image: np.ndarray, notes: list[str]) -> np.ndarray:

@@ -6,7 +6,8 @@ when the estimate abstained (``UprightResult.abstained``: the panorama is left a
 With a camera height, a relative depth is scaled to metres from the floor found below the
 camera in the gravity-aligned frame (``pipeline.metric``), once, on the model's output.
 The input is rotated at its own resolution; the depth comes back at the input's resolution,
-de-rotated with the core's depth-safe resampling in a single resampling step.
+de-rotated with the core's depth-safe resampling in a single resampling step. A partial
+panorama's depth is 0 wherever its ``valid`` mask says nothing was captured.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 
 from service.geometry import resample, sphere
 from service.inference.depth import DepthEstimator, resample_depth
+from service.io import pixels
 from service.pipeline.metric import MetricScale, floor_scale
 from service.pipeline.upright import UprightResult
 
@@ -38,7 +40,9 @@ class PipelineResult:
     depth of the aligned image at the input's size; ``depth``: depth aligned with the input
     (de-rotated), or the aligned depth when ``derotate`` is off; ``depth_metric``: whether the
     depth values are metres (scaled from the floor, or the depth manifest's ``metric``) or
-    relative; ``scale``: how (``metric.MetricScale``).
+    relative; ``scale``: how (``metric.MetricScale``); ``source``: where ``vector`` came from
+    (``request``, ``metadata`` or ``image``, ``pipeline.photo_sphere``); ``valid``: the captured
+    pixels of a partial panorama in the input's frame (None: all).
     """
 
     vector: np.ndarray
@@ -53,6 +57,8 @@ class PipelineResult:
     depth_metric: bool
     scale: MetricScale
     timings_ms: dict[str, float] = field(default_factory=dict)
+    source: str = "image"
+    valid: np.ndarray | None = None
 
     @property
     def depth_in_aligned_frame(self) -> bool:
@@ -65,6 +71,14 @@ class PipelineResult:
         """Whether the up vector may orient outputs: given by the caller, or an estimate that
         did not abstain."""
         return self.upright is None or not self.upright.abstained
+
+    @property
+    def output_vector(self) -> np.ndarray | None:
+        """The up vector of ``aligned_image``: +z when rotated, the input's when left as it
+        is with a trusted vector, None where the estimate abstained (unknown)."""
+        if self.applied:
+            return np.array([0.0, 0.0, 1.0])
+        return self.vector if self.vector_trusted else None
 
     @cached_property
     def aligned_depth(self) -> np.ndarray:
@@ -84,6 +98,8 @@ def run_pipeline(
     threads: int = 1,
     pool: Executor | None = None,
     camera_height_m: float | None = None,
+    source: str = "image",
+    valid: np.ndarray | None = None,
 ) -> PipelineResult:
     """Align an H x 2H panorama with its up vector ``v``, estimate depth, and de-rotate it.
 
@@ -91,7 +107,8 @@ def run_pipeline(
     result with its timings. ``threads``: for the full-size resampling (``resample.rotate``);
     ``pool``: for the depth model's views (``DepthEstimator.predict_model_size``).
     ``camera_height_m``: the camera's height above the floor, metres, for the metric scale
-    (None: the depth stays as the model gives it).
+    (None: the depth stays as the model gives it). ``source``: where ``v`` came from;
+    ``valid``: the captured pixels of a partial panorama (None: all), the depth 0 elsewhere.
     """
     timings = dict(upright.timings_ms) if upright else {}
     v = sphere.as_unit_vector(v)
@@ -112,6 +129,8 @@ def run_pipeline(
     prediction = depth_model.predict_model_size(aligned, pool)
     small = prediction.depth
     timings["depth"] = prediction.inference_ms
+    if valid is not None:  # the model's depth is in the aligned frame
+        small = small * valid_mask(valid, q, small.shape, threads)
 
     start = time.perf_counter()
     if camera_height_m is None:
@@ -133,6 +152,9 @@ def run_pipeline(
     # D(d) = D_aligned(Q d) = rotate(D_aligned, Q^T): one depth-safe resampling from model size
     derotated = applied and derotate
     depth = resample_depth(small, q.T if derotated else np.eye(3), image.shape[:2], threads)
+    if valid is not None:
+        in_input_frame = derotated or not applied
+        depth = depth * (valid if in_input_frame else valid_mask(valid, q, depth.shape, threads))
     timings["derotate"] = (time.perf_counter() - start) * 1000.0
     return PipelineResult(
         vector=v,
@@ -147,4 +169,17 @@ def run_pipeline(
         depth_metric=scale.metric,
         scale=scale,
         timings_ms=timings,
+        source=source,
+        valid=valid,
     )
+
+
+def valid_mask(
+    valid: np.ndarray, rotation: np.ndarray, shape: tuple[int, ...], threads: int = 1
+) -> np.ndarray:
+    """A partial panorama's ``valid`` mask (H, 2H, bool) rotated by ``rotation`` (as
+    ``resample.rotate``) and resized to ``shape``: True where at least half captured."""
+    mask = valid.astype(np.float32)
+    if not np.allclose(rotation, np.eye(3)):
+        mask = resample.rotate(mask, rotation, threads=threads)
+    return pixels.resize_image(mask, tuple(shape[:2])) > 0.5

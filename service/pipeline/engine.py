@@ -24,7 +24,8 @@ from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
 from service.inference.upright import UprightEstimator
 from service.pipeline.depth import DEFAULT_THRESHOLD_DEG, PipelineResult, run_pipeline
 from service.pipeline.metric import DEFAULT_CAMERA_HEIGHT_M
-from service.pipeline.orientation import DEFAULT_ORIENTATION, orientation_prior
+from service.pipeline.orientation import DEFAULT_ORIENTATION, centred_on, orientation_prior
+from service.pipeline.photo_sphere import DEFAULT_METADATA_USE, MetadataPose
 from service.pipeline.upright import UprightResult, estimate_upright
 
 UPRIGHT_CHOICES = ("vectorup", "anglesup")
@@ -42,13 +43,15 @@ class ModelNames:
 
 @dataclass(frozen=True)
 class UprightOptions:
-    """How to estimate the up vector: which model, test-time augmentation, the lines, and the
-    orientation prior (``pipeline.orientation``: ``upright`` or ``any``)."""
+    """How to estimate the up vector: which model, test-time augmentation, the lines, the
+    orientation prior (``pipeline.orientation``: ``upright`` or ``any``) and the use of a pose
+    in the file's metadata (``pipeline.photo_sphere``: ``prior``, ``use`` or ``ignore``)."""
 
     model: str = "vectorup"
     augment: bool = True
     refine: bool = True
     orientation: str = DEFAULT_ORIENTATION
+    metadata: str = DEFAULT_METADATA_USE
 
 
 @dataclass(frozen=True)
@@ -145,10 +148,17 @@ class Engine:
         image: np.ndarray,
         options: UprightOptions | None = None,
         model_input: np.ndarray | None = None,
+        pose: MetadataPose | None = None,
+        valid: np.ndarray | None = None,
     ) -> UprightResult:
         """f_u(I) of a decoded H x 2H panorama (``pipeline.upright.estimate_upright``);
-        ``model_input``: the image at the model's input size, if the caller has it."""
+        ``model_input``: the image at the model's input size, if the caller has it; ``pose``:
+        the file's, the prior's centre unless ``options.metadata`` is ``ignore``; ``valid``:
+        the captured pixels of a partial panorama (None: all)."""
         options = options or UprightOptions()
+        prior = orientation_prior(options.orientation)
+        if pose is not None and options.metadata != "ignore":
+            prior = centred_on(prior, pose.vector)
         return estimate_upright(
             image,
             self.estimator(options.model),
@@ -158,23 +168,42 @@ class Engine:
             model_input=model_input,
             pool=self._helpers,
             calibration=self.calibration,
-            orientation=orientation_prior(options.orientation),
+            orientation=prior,
+            valid=valid,
         )
 
     def estimate_depth(self, image: np.ndarray) -> DepthPrediction:
         """Depth of the panorama as given (no alignment), at its own size."""
         return self._depth_model().predict(image, self._helpers)
 
+    def upright_source(
+        self, options: UprightOptions, vector: np.ndarray | None, pose: MetadataPose | None
+    ) -> tuple[np.ndarray | None, str]:
+        """The vector to use without an estimate and where it comes from: the caller's
+        (``request``), the file's pose with ``metadata=use`` (``metadata``), or (None,
+        ``image``): estimate it."""
+        if vector is not None:
+            return vector, "request"
+        if pose is not None and options.metadata == "use":
+            return pose.vector, "metadata"
+        return None, "image"
+
     def run_pipeline(
-        self, image: np.ndarray, options: PipelineOptions | None = None
+        self,
+        image: np.ndarray,
+        options: PipelineOptions | None = None,
+        pose: MetadataPose | None = None,
+        valid: np.ndarray | None = None,
     ) -> PipelineResult:
-        """D = R^-1(f_d(R(I, f_u(I))), f_u(I)) (``pipeline.depth.run_pipeline``)."""
+        """D = R^-1(f_d(R(I, f_u(I))), f_u(I)) (``pipeline.depth.run_pipeline``); ``pose``:
+        the file's (``estimate_upright``, ``upright_source``); ``valid``: the captured pixels
+        of a partial panorama, the depth 0 elsewhere."""
         options = options or PipelineOptions()
         depth_model = self._depth_model()
         result = None
-        v = options.vector
+        v, source = self.upright_source(options.upright, options.vector, pose)
         if v is None:
-            result = self.estimate_upright(image, options.upright)
+            result = self.estimate_upright(image, options.upright, pose=pose, valid=valid)
             v = result.vector
         return run_pipeline(
             image,
@@ -186,6 +215,8 @@ class Engine:
             self.image_threads,
             self._helpers,
             options.camera_height_m,
+            source,
+            valid,
         )
 
     def align(self, image: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -22,17 +22,23 @@ Under ``upright`` the answer *abstains* when the posterior of the chosen candida
 and leaving the panorama as it is differ by less than that): the panorama is then best left
 as it is (``/pipeline`` does not rotate it).
 The parameters were chosen on training-side data (``docs/results.md``, the orientation prior).
+
+``metadata``: where the file gives the camera's pose (Photo Sphere XMP, an IMU's), the same
+prior centred on the pose's up vector with a spread of ``METADATA_SIGMA_DEG`` (``centred_on``):
+the image still decides, and strong evidence against a wrong or stale pose still wins.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 ORIENTATIONS = ("upright", "any")
 DEFAULT_ORIENTATION = "upright"
+METADATA_SIGMA_DEG = 5.0  # a camera IMU's pose error is a degree or two; stitching adds some
+UP = (0.0, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -57,7 +63,8 @@ class OrientationPrior:
     ``sigma_deg``: the Gaussian's spread in tilt, degrees (inf: uniform); ``floor``: the
     uniform sphere's weight in [0, 1]; ``evidence_power``: the power on AxisUp's
     probabilities; ``abstain_below``: the posterior under which an answer ``level_deg`` or
-    more from +z abstains (0: never).
+    more from +z abstains (0: never); ``centre``: the unit vector the Gaussian is centred on
+    (the input's +z, or a pose from the file's metadata).
     """
 
     name: str
@@ -66,6 +73,7 @@ class OrientationPrior:
     evidence_power: float = 1.0
     abstain_below: float = 0.0
     level_deg: float = 5.0
+    centre: tuple[float, float, float] = UP
     _norm: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -88,7 +96,7 @@ class OrientationPrior:
         up = np.asarray(up, float)
         if self.uniform:
             return np.full(up.shape[:-1], 1.0 / (4.0 * math.pi))
-        tilt = np.arccos(np.clip(up[..., 2], -1.0, 1.0))
+        tilt = np.arccos(np.clip(up @ np.asarray(self.centre), -1.0, 1.0))
         gauss = np.exp(-0.5 * (tilt / math.radians(self.sigma_deg)) ** 2) / self._norm
         return (1.0 - self.floor) * gauss + self.floor / (4.0 * math.pi)
 
@@ -110,7 +118,7 @@ class OrientationPrior:
         plus the uniform floor. The uniform prior gives the core's share."""
         if self.uniform:
             return errors.core
-        tilt = math.acos(float(np.clip(np.asarray(up, float)[2], -1.0, 1.0)))
+        tilt = math.acos(float(np.clip(np.asarray(up, float) @ self.centre, -1.0, 1.0)))
         marginals = []
         for share, spread_deg in (
             (errors.core, errors.core_deg),
@@ -139,6 +147,14 @@ PRIORS = {
     ),
     "any": OrientationPrior("any"),
 }
+
+
+def centred_on(prior: OrientationPrior, up: np.ndarray) -> OrientationPrior:
+    """``prior`` (the default's when uniform) centred on a pose's unit up vector ``up``,
+    with the spread ``METADATA_SIGMA_DEG``: the ``metadata`` prior."""
+    base = PRIORS[DEFAULT_ORIENTATION] if prior.uniform else prior
+    centre = tuple(float(x) for x in np.asarray(up, float) / np.linalg.norm(up))
+    return replace(base, name="metadata", sigma_deg=METADATA_SIGMA_DEG, centre=centre)
 
 
 def orientation_prior(name: str) -> OrientationPrior:

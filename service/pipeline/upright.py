@@ -39,6 +39,7 @@ from service.geometry.vanishing import (
     line_image,
     refine_upright,
     room_axes,
+    segments_within,
 )
 from service.inference.axis import (
     AXES,
@@ -213,6 +214,7 @@ def estimate_upright(
     calibration: ConfidenceCalibration | None = None,
     axis_views: AxisViews = AXIS_VIEWS,
     orientation: OrientationPrior = PRIORS["any"],
+    valid: np.ndarray | None = None,
 ) -> UprightResult:
     """f_u(I): the CNN's up vector (with TTA); with ``refine``, sharpened by vanishing points
     and its axis and sign decided by AxisUp (``axis_model``, needed then) weighed by the
@@ -227,7 +229,8 @@ def estimate_upright(
     (``LINE_VIEW_PARTS``) while the CNN runs, and the CNN's and AxisUp's batches of views run
     in two halves at once, the second on one of them.
     ``model_input``: ``image`` at the model's input size, if the caller has it already (AxisUp
-    shares it when its size is the same).
+    shares it when its size is the same). ``valid``: a partial panorama's captured pixels
+    (None: all); the lines count only inside them (``segments_within``).
     """
     if not refine:
         if model_input is None:
@@ -260,6 +263,8 @@ def estimate_upright(
         if found
         else detect_segments(grey)
     )
+    if valid is not None:
+        segments = segments_within(segments, valid)
     upright_ms, refine_ms = 0.0, 0.0
     for exact in (False, True) if augment else (False,):
         # the single view first; the exact views, less often far off, only if it found nothing

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import time
 
+from fastapi import Query
+
 from service.api.schemas import ErrorResponse
 from service.io.decode import DecodedImage, DecodeLimits, decode_panorama
 
@@ -17,6 +19,14 @@ ERROR_RESPONSES = {
         503: "busy (Retry-After) or not ready",
     }.items()
 }
+
+
+METADATA_QUERY = Query(
+    "prior",
+    description="the camera pose in the file's Photo Sphere XMP, if any: prior (the image "
+    "decides, weighed by a prior centred on the pose), use (the pose as it is, no upright "
+    "model), ignore",
+)
 
 
 def timed_decode(data: bytes, limits: DecodeLimits) -> tuple[DecodedImage, float]:

@@ -8,25 +8,33 @@ from fastapi.responses import Response
 from service.api.resources import API_KEY, ResourcesDep
 from service.api.responses import (
     EXR_MEDIA_TYPE,
-    EXTENSIONS,
     GLB_MEDIA_TYPE,
     MAX_PLY_POINTS,
     MEDIA_TYPES,
     PLY_MEDIA_TYPE,
+    aligned_file,
     exr_attributes,
     multipart_body,
     pipeline_response,
     point_cloud,
     scene_mesh,
 )
-from service.api.routes.common import ERROR_RESPONSES, timed_decode
-from service.api.schemas import ImageFormat, ModelChoice, Orientation, PipelineResponse, PointFrame
+from service.api.routes.common import ERROR_RESPONSES, METADATA_QUERY, timed_decode
+from service.api.schemas import (
+    ImageFormat,
+    MetadataUse,
+    ModelChoice,
+    Orientation,
+    PipelineResponse,
+    PointFrame,
+)
 from service.api.uploads import REQUEST_BODY, read_upload
 from service.errors import InputError
 from service.geometry import mesh
 from service.io import codecs
 from service.pipeline.engine import PipelineOptions, UprightOptions, parse_upright_vector
 from service.pipeline.orientation import DEFAULT_ORIENTATION
+from service.pipeline.photo_sphere import metadata_pose
 
 router = APIRouter(dependencies=API_KEY)
 
@@ -59,6 +67,7 @@ async def pipeline(
         description="the prior over the camera's pose: upright (level or handheld captures; "
         "may abstain) or any (ceiling mounts, drones, tumbling cameras)",
     ),
+    metadata: MetadataUse = METADATA_QUERY,
     metric: bool = Query(
         True, description="depth in metres from the floor below the camera (else relative)"
     ),
@@ -93,7 +102,7 @@ async def pipeline(
         raise InputError("invalid_request", "ply and glb need output=multipart")
     height = settings.camera_height_m if camera_height_m is None else camera_height_m
     options = PipelineOptions(
-        UprightOptions(model, augment, refine, orientation),
+        UprightOptions(model, augment, refine, orientation, metadata),
         psi,
         derotate,
         parse_upright_vector(upright),
@@ -102,11 +111,19 @@ async def pipeline(
 
     def work() -> Response:
         decoded, decode_ms = timed_decode(data, settings.decode_limits())
-        result = resources.engine.run_pipeline(decoded.image, options)
+        pose = metadata_pose(decoded.metadata.photo_sphere)
+        result = resources.engine.run_pipeline(decoded.image, options, pose, decoded.valid)
         if result.upright is not None:
             resources.metrics.record_inference(model, result.timings_ms["upright"] / 1000)
         resources.metrics.record_inference("depth", result.timings_ms["depth"] / 1000)
-        aligned = codecs.encode_image(result.aligned_image, EXTENSIONS[image_format])
+        aligned, notes = aligned_file(
+            decoded,
+            result.aligned_image,
+            result.output_vector,
+            image_format,
+            settings.keep_location,
+        )
+        decoded.notes.extend(notes)
         exr = codecs.encode_depth_exr(
             result.depth, settings.exr_mantissa_bits, exr_attributes(result)
         )

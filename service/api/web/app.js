@@ -148,6 +148,36 @@ function fact(name, value) {
   $("facts").append(dt, dd);
 }
 
+/** Where the up vector came from, and the file's own pose beside an answer from the image. */
+function vectorSource(json) {
+  const pose = json.metadata_pose;
+  const said = pose ? `pitch ${pose.pitch_deg.toFixed(2)}°, roll ${pose.roll_deg.toFixed(2)}°` : "";
+  if (json.source === "request") return "the request's upright";
+  if (json.source === "metadata") return `the file's Photo Sphere pose (${said})`;
+  if (!pose) return "the image (the file gives no pose)";
+  const apart = `${json.metadata_angle_deg.toFixed(2)}° from the file's pose (${said})`;
+  return `the image, ${json.metadata_disagrees ? "disagreeing: " : ""}${apart}`;
+}
+
+/** The GPano properties written as attributes in an image's XMP (numbers where they are). */
+function photoSphere(bytes) {
+  const text = new TextDecoder("latin1").decode(bytes.subarray(0, Math.min(bytes.length, 1 << 17)));
+  const found = {};
+  for (const [, name, value] of text.matchAll(/GPano:(\w+)="([^"]*)"/g)) {
+    found[name] = value !== "" && !Number.isNaN(Number(value)) ? Number(value) : value;
+  }
+  return found;
+}
+
+/** The viewer's first view (degrees) from an image's written Photo Sphere XMP: its initial
+ * view's heading relative to the image centre's (the centre when absent), and its pitch. The
+ * viewer's longitude 180 looks at the image centre. */
+function initialView(gpano) {
+  const heading = gpano.InitialViewHeadingDegrees ?? gpano.PoseHeadingDegrees ?? 0;
+  const lon = 180 + heading - (gpano.PoseHeadingDegrees ?? 0);
+  return { lon: ((lon % 360) + 360) % 360, lat: gpano.InitialViewPitchDegrees ?? 0 };
+}
+
 function showFacts(json) {
   $("facts").replaceChildren();
   const f = (x, digits = 2) => (x === null || x === undefined ? "none" : Number(x).toFixed(digits));
@@ -159,6 +189,7 @@ function showFacts(json) {
   fact("flipped suspect", json.flipped_suspect ? "yes" : "no");
   fact("refined by lines", json.refined ? `yes (${json.inliers} segments)` : "no");
   fact("how", json.refine_reason || "not refined");
+  fact("vector from", vectorSource(json));
   fact("orientation prior", json.orientation || "none (no axis decision)");
   if (json.abstained) fact("abstained", json.abstain_reason);
   fact("rotated", json.applied ? "yes" : `no: ${json.applied_reason}`);
@@ -216,7 +247,9 @@ function sphereView(canvas) {
     draw();
   });
   return {
-    show(url) {
+    show(url, start = { lon: 180, lat: 0 }) {
+      Object.assign(view, start);
+      canvas.dataset.view = JSON.stringify(view);
       new THREE.TextureLoader().load(url, (texture) => {
         texture.colorSpace = THREE.SRGBColorSpace;
         material.map = texture;
@@ -326,8 +359,10 @@ async function submit(file) {
     $("aligned-image").src = alignedUrl;
     drawDepth(exr.bytes, json);
     showFacts(json);
-    state.sphere.show($("show-original").checked ? original : alignedUrl);
-    $("show-original").onchange = () => state.sphere.show($("show-original").checked ? original : alignedUrl);
+    const start = initialView(photoSphere(aligned.bytes));
+    const show = () => state.sphere.show($("show-original").checked ? original : alignedUrl, start);
+    show();
+    $("show-original").onchange = show;
     state.points.show(ply.bytes);
     state.scene.show(glb.bytes);
     $("download-aligned").href = alignedUrl;
