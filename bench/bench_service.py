@@ -148,17 +148,17 @@ def latencies(url: str, path: str, body: bytes, count: int) -> list[float]:
 
 
 def paired_latencies(
-    url: str, paths: tuple[str, str], body: bytes, count: int
+    targets: tuple[str, str], body: bytes, count: int
 ) -> tuple[list[float], list[float], list[int]]:
-    """Latencies of two paths taken in turn (a drift of the machine hits both), and the
-    sizes of their answers, bytes."""
+    """Latencies of two URLs (two paths, or one path on two servers) taken in turn, so that
+    a drift of the machine hits both, and the sizes of their answers, bytes."""
     out: tuple[list[float], list[float]] = ([], [])
-    with httpx.Client(base_url=url, timeout=120) as http:
-        size = [len(http.post(p, files={"image": ("p.jpg", body)}).content) for p in paths]
+    with httpx.Client(timeout=120) as http:
+        size = [len(http.post(t, files={"image": ("p.jpg", body)}).content) for t in targets]
         for _ in range(count):
-            for times, path in zip(out, paths, strict=True):
+            for times, target in zip(out, targets, strict=True):
                 start = time.perf_counter()
-                http.post(path, files={"image": ("p.jpg", body)}).raise_for_status()
+                http.post(target, files={"image": ("p.jpg", body)}).raise_for_status()
                 times.append((time.perf_counter() - start) * 1000)
     return out[0], out[1], size
 
@@ -220,7 +220,8 @@ def main() -> None:
         type=Path,
         default=None,
         help="another checkout (e.g. an earlier commit) whose server answers the same requests "
-        "in this run, with its own models: the p50 ratios new / baseline",
+        "in this run, with its own models, in turn with this one: the p50 ratios and "
+        "differences new - baseline",
     )
     args = parser.parse_args()
     body = photo_jpeg(args.image) if args.image else panorama_jpeg(1024)
@@ -257,8 +258,7 @@ def main() -> None:
             f"{p50 / views_floor:.2f}x with the views' depth forwards)"
         )
         plain, with_glb, size = paired_latencies(
-            url,
-            ("/pipeline?output=multipart", "/pipeline?output=multipart&glb=true"),
+            (f"{url}/pipeline?output=multipart", f"{url}/pipeline?output=multipart&glb=true"),
             body,
             args.requests,
         )
@@ -271,16 +271,18 @@ def main() -> None:
         if args.baseline_checkout:
             baseline_env = {"UPRIGHT360_MODELS_DIR": str(args.baseline_checkout / "models")}
             with running_server(baseline_env, checkout=args.baseline_checkout) as (old_url, _):
-                for label, path, data, new in (
-                    ("/upright", "/upright", body, up),
-                    ("/upright without lines", "/upright", bare, up_bare),
-                    ("/pipeline", "/pipeline", body, pipe),
+                for label, path, data in (
+                    ("/upright", "/upright", body),
+                    ("/upright without lines", "/upright", bare),
+                    ("/pipeline", "/pipeline", body),
                 ):
-                    old = statistics.median(latencies(old_url, path, data, args.requests))
-                    ratio = statistics.median(new) / old
+                    new, old, _ = paired_latencies(
+                        (f"{url}{path}", f"{old_url}{path}"), data, args.requests
+                    )
+                    new_p50, old_p50 = statistics.median(new), statistics.median(old)
                     print(
-                        f"baseline {label}: p50 {old:7.1f} ms; this checkout {ratio:.2f}x it "
-                        f"({statistics.median(new) - old:+.1f} ms)"
+                        f"baseline {label}, in turn: p50 {old_p50:7.1f} ms; this checkout "
+                        f"{new_p50 / old_p50:.2f}x it ({new_p50 - old_p50:+.1f} ms)"
                     )
         rounds: dict[int, list[tuple[float, ...]]] = {1: [], 4: []}
         for _ in range(args.rounds):  # alternating, so that a drift of the machine hits both

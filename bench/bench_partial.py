@@ -1,0 +1,94 @@
+"""Partial photo spheres: the up vector from a crop, placed in its full canvas, against the
+full panorama's answer.
+
+Each scene is tilted by a handheld amount (3-30 degrees, seeded) and estimated whole; then
+each crop of ``CROPS`` (the part a phone's photo sphere or a stitcher keeps) is placed in its
+canvas as a GPano file's cropped-area fields place it (``io.partial``) and estimated with its
+``valid`` mask. Printed per crop: the share of scenes within 1 degree of the full answer, the
+median and the worst angle. Scenes: synthetic indoor rooms never trained on, and with
+``--images`` the real panoramas of the training split (the validation split is not read).
+
+    python -m bench.bench_partial [--rooms 30] [--images DIR ...]
+
+(``DIR``: ``../shared/data/panoramas`` and ``../shared/data/hdri``)
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from service.evaluation import datasets, poses
+from service.geometry import sphere
+from service.io import codecs, pixels
+from service.io.partial import CroppedArea, place
+from service.pipeline.engine import Engine
+from service.synthetic import generate
+
+FIRST_SEED = 8_100_000
+# (name, share of the width, top row share, bottom row share): left edges vary per scene
+CROPS = (
+    ("360 x 126 deg (no poles)", 1.0, 0.15, 0.85),
+    ("270 x 126 deg", 0.75, 0.15, 0.85),
+    ("180 x 90 deg", 0.5, 0.25, 0.75),
+)
+
+
+def crop_area(width: int, height: int, crop: tuple, rng: np.random.Generator) -> CroppedArea:
+    """The cropped area of ``crop`` in a ``width`` x ``height`` canvas, its left edge random."""
+    _, share, top, bottom = crop
+    columns = round(share * width)
+    left = int(rng.integers(0, width)) if columns < width else 0
+    rows = slice(round(top * height), round(bottom * height))
+    return CroppedArea(width, height, columns, rows.stop - rows.start, left, rows.start)
+
+
+def cropped(image: np.ndarray, area: CroppedArea) -> np.ndarray:
+    columns = (area.left + np.arange(area.width)) % area.full_width
+    return image[area.top : area.top + area.height][:, columns]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rooms", type=int, default=30)
+    parser.add_argument("--height", type=int, default=512)
+    parser.add_argument("--images", nargs="*", default=[], help="real panorama folders")
+    args = parser.parse_args()
+    engine = Engine.load(with_depth=False)
+    scenes = [
+        (f"room {FIRST_SEED + k}", generate(FIRST_SEED + k, height=args.height, kind="indoor").rgb)
+        for k in range(args.rooms)
+    ]
+    if args.images:
+        train, _ = datasets.split_real(datasets.real_panoramas(*args.images))
+        for panorama in train:
+            image = pixels.to_rgb8(codecs.read_image(panorama.path))
+            image = pixels.resize_image(image, (args.height, 2 * args.height))
+            scenes.append((f"{panorama.kind} {panorama.path.name}", image))
+    vectors = poses.handheld_poses(len(scenes), 1, 23)[0]
+    angles: dict[str, list[float]] = {name: [] for name, *_ in CROPS}
+    worst: dict[str, tuple[float, str]] = {name: (0.0, "") for name, *_ in CROPS}
+    for k, (label, upright) in enumerate(scenes):
+        tilted = poses.tilt(upright, vectors[k])
+        full = engine.estimate_upright(tilted).vector
+        rng = np.random.default_rng(k)
+        for crop in CROPS:
+            area = crop_area(tilted.shape[1], tilted.shape[0], crop, rng)
+            canvas, valid = place(cropped(tilted, area), area)
+            vector = engine.estimate_upright(canvas, valid=valid).vector
+            angle = float(sphere.angular_error_deg(vector, full))
+            angles[crop[0]].append(angle)
+            worst[crop[0]] = max(worst[crop[0]], (angle, label))
+    print(f"{len(scenes)} scenes ({args.rooms} synthetic rooms), handheld tilts 3-30 deg")
+    for name, values in angles.items():
+        values_array = np.array(values)
+        print(
+            f"{name:<26} within 1 deg of the full answer {100 * np.mean(values_array < 1):5.1f}%"
+            f"  median {np.median(values_array):.2f} deg  worst {worst[name][0]:.1f} deg "
+            f"({worst[name][1]})"
+        )
+
+
+if __name__ == "__main__":
+    main()
