@@ -4,9 +4,10 @@ full panorama's answer.
 Each scene is tilted by a handheld amount (3-30 degrees, seeded) and estimated whole; then
 each crop of ``CROPS`` (the part a phone's photo sphere or a stitcher keeps) is placed in its
 canvas as a GPano file's cropped-area fields place it (``io.partial``) and estimated with its
-``valid`` mask. Printed per crop: the share of scenes within 1 degree of the full answer, the
-median and the worst angle. Scenes: synthetic indoor rooms never trained on, and with
-``--images`` the real panoramas of the training split (the validation split is not read).
+``valid`` mask. Printed per crop and kind of scene: the share within 1 degree of the full
+answer, and the shares of the full and the partial answers within 5 degrees of the truth.
+Scenes: synthetic indoor rooms never trained on, and with ``--images`` the real panoramas of
+the training split (the validation split is not read).
 
     python -m bench.bench_partial [--rooms 30] [--images DIR ...]
 
@@ -67,7 +68,7 @@ def main() -> None:
             image = pixels.resize_image(image, (args.height, 2 * args.height))
             scenes.append((f"{panorama.kind} {panorama.path.name}", image))
     vectors = poses.handheld_poses(len(scenes), 1, 23)[0]
-    angles: dict[str, list[float]] = {name: [] for name, *_ in CROPS}
+    angles: dict[str, list[tuple[str, float, float, float]]] = {name: [] for name, *_ in CROPS}
     worst: dict[str, tuple[float, str]] = {name: (0.0, "") for name, *_ in CROPS}
     for k, (label, upright) in enumerate(scenes):
         tilted = poses.tilt(upright, vectors[k])
@@ -78,16 +79,24 @@ def main() -> None:
             canvas, valid = place(cropped(tilted, area), area)
             vector = engine.estimate_upright(canvas, valid=valid).vector
             angle = float(sphere.angular_error_deg(vector, full))
-            angles[crop[0]].append(angle)
+            errors = [float(sphere.angular_error_deg(u, vectors[k])) for u in (full, vector)]
+            angles[crop[0]].append((label.split()[0], angle, *errors))
             worst[crop[0]] = max(worst[crop[0]], (angle, label))
     print(f"{len(scenes)} scenes ({args.rooms} synthetic rooms), handheld tilts 3-30 deg")
-    for name, values in angles.items():
-        values_array = np.array(values)
+    for name, rows in angles.items():
         print(
-            f"{name:<26} within 1 deg of the full answer {100 * np.mean(values_array < 1):5.1f}%"
-            f"  median {np.median(values_array):.2f} deg  worst {worst[name][0]:.1f} deg "
-            f"({worst[name][1]})"
+            f"{name}: median {np.median([r[1] for r in rows]):.2f} deg from the full answer, "
+            f"worst {worst[name][0]:.1f} deg ({worst[name][1]})"
         )
+        for group in ("room", "indoor", "outdoor", "all"):
+            values = np.array([r[1:] for r in rows if group in (r[0], "all")])
+            if len(values):
+                print(
+                    f"  {group:<8} {len(values):4d}: within 1 deg of the full answer "
+                    f"{100 * np.mean(values[:, 0] < 1):5.1f}%; under 5 deg of the truth: full "
+                    f"{100 * np.mean(values[:, 1] < 5):5.1f}%, partial "
+                    f"{100 * np.mean(values[:, 2] < 5):5.1f}%"
+                )
 
 
 if __name__ == "__main__":
