@@ -39,7 +39,7 @@ import httpx
 import numpy as np
 
 from bench.timing import median_ms
-from service.api.responses import aligned_file
+from service.api.responses import with_metadata
 from service.api.settings import Settings
 from service.evaluation import poses
 from service.geometry import resample, sphere
@@ -104,7 +104,7 @@ def floor_parts(body: bytes, repeats: int = 15) -> dict[str, float]:
 def metadata_ms(body: bytes, repeats: int = 30) -> tuple[float, float]:
     """What the Photo Sphere metadata adds to a request on ``body`` (a JPEG without XMP),
     medians in ms: reading its metadata blocks and cropped area at decoding, and writing the
-    metadata into the aligned JPEG (``aligned_file`` less the plain encode)."""
+    metadata into the aligned JPEG once encoded (``responses.with_metadata``)."""
     decoded = decode_panorama(body, Settings().decode_limits())
     up = np.array([0.0, 0.0, 1.0])
 
@@ -112,9 +112,13 @@ def metadata_ms(body: bytes, repeats: int = 30) -> tuple[float, float]:
         found = metadata.read_metadata(body, "jpeg")
         partial.cropped_area(found.photo_sphere, (decoded.width, decoded.height))
 
-    plain = median_ms(lambda: codecs.encode_image(decoded.image, ".jpg"), repeats)
-    written = median_ms(lambda: aligned_file(decoded, decoded.image, up, "jpeg", False), repeats)
-    return median_ms(read, repeats), written - plain
+    encoded = codecs.encode_image(decoded.image, ".jpg")
+    shape = decoded.image.shape
+
+    def write() -> None:
+        with_metadata(decoded, encoded, shape, up, "jpeg", False)
+
+    return median_ms(read, repeats), median_ms(write, repeats)
 
 
 def depth_rounds(views: int) -> int:

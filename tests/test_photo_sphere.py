@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from PIL import Image, ImageCms
 
+from service.cli.main import main
 from service.geometry import resample, sphere
 from service.io import codecs, metadata, xmp
 from service.io.decode import DecodeLimits, decode_panorama
@@ -383,3 +384,25 @@ def test_hostile_xmp_is_answered_as_documented_without_memory_growth(server):
         else:
             assert any("XMP" in note for note in response.json()["input"]["notes"]), case.name
     assert rss_mb(pid) - before < 50
+
+
+@pytest.mark.parametrize("remote", [False, True], ids=["in process", "through the server"])
+def test_the_batch_command_answers_a_partial_photo_sphere_with_its_metadata(
+    server, tmp_path, remote
+):
+    url, _ = server
+    image, _ = tilted_room(256)
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    (inputs / "phone.jpg").write_bytes(crop_of(image, tmp_path, 40, 30, 512, 190))
+    out = tmp_path / "out"
+    command = ["pipeline", str(inputs), "--out", str(out), "--ply", "camera", "--glb"]
+    assert main([*command, *(["--url", url] if remote else [])]) == 0
+    answer = json.loads((out / "phone.json").read_text())
+    assert answer["input"]["partial"] and answer["source"] == "image"
+    depth = codecs.read_depth_exr(out / "phone.depth.exr")
+    assert depth.shape == image.shape[:2] and np.all(depth[:30] == 0)  # the rows not captured
+    tags = exiftool(str(out / "phone.aligned.jpg"))
+    assert tags["XMP-GPano:FullPanoWidthPixels"] == 512
+    assert tags["XMP-GPano:PosePitchDegrees"] == 0 and tags["XMP-GPano:PoseRollDegrees"] == 0
+    assert (out / "phone.glb").read_bytes()[:4] == b"glTF"

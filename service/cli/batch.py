@@ -33,7 +33,7 @@ from service.api.responses import (
 from service.api.settings import Settings
 from service.geometry import mesh, pointcloud
 from service.io import codecs
-from service.io.decode import decode_panorama
+from service.io.decode import DecodeLimits, decode_panorama
 from service.io.pixels import to_rgb8
 from service.pipeline.depth import DEFAULT_THRESHOLD_DEG
 from service.pipeline.engine import (
@@ -164,7 +164,10 @@ class RemoteRunner:
             yield "aligned", aligned_bytes
             yield "depth", (depth, None)
             in_aligned_frame = result.applied and not result.derotated
-            colours = aligned if in_aligned_frame else codecs.read_image(path)
+            # the input as the server saw it: EXIF orientation applied, a partial one placed
+            colours = aligned
+            if not in_aligned_frame:
+                colours = decode_panorama(path.read_bytes(), DecodeLimits()).image
             yield (
                 "geometry",
                 (np.array(result.upright), depth, colours, in_aligned_frame, not result.abstained),
