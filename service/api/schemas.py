@@ -55,8 +55,14 @@ class UprightResponse(BaseModel):
 
     upright: list[float] = Field(description="unit vector [x, y, z] pointing to the world's up")
     tilt_deg: float = Field(description="angle between upright and +z")
-    pitch_deg: float
-    roll_deg: float
+    pitch_deg: float = Field(
+        description="pitch of upright (docs/conventions.md); a Photo "
+        "Sphere's PosePitchDegrees is the same"
+    )
+    roll_deg: float = Field(
+        description="roll of upright (docs/conventions.md); a Photo "
+        "Sphere's PoseRollDegrees is its negative"
+    )
     rotation: list[list[float]] = Field(description="Q(v), 3x3: aligned(d) = input(Q^T d)")
     confidence: float | None = Field(
         description="0..1: the augmented views' agreement; when refined, the line evidence's, "
