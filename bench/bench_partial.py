@@ -1,15 +1,17 @@
 """Partial photo spheres: the up vector from a crop, placed in its full canvas, against the
 full panorama's answer.
 
-Each scene is tilted by a handheld amount (3-30 degrees, seeded) and estimated whole; then
+Each scene is tilted by a handheld amount (3-30 degrees, seeded), or with ``--tilts level``
+left level (a random yaw, mirrored half the time), and estimated whole; then
 each crop of ``CROPS`` (the part a phone's photo sphere or a stitcher keeps) is placed in its
 canvas as a GPano file's cropped-area fields place it (``io.partial``) and estimated with its
 ``valid`` mask. Printed per crop and kind of scene: the share within 1 degree of the full
-answer, and the shares of the full and the partial answers within 5 degrees of the truth.
+answer, the shares of the full and the partial answers within 5 degrees of the truth, and the
+shares that ``/pipeline`` would rotate (tilt at least psi, not abstained).
 Scenes: synthetic indoor rooms never trained on, and with ``--images`` the real panoramas of
 the training split (the validation split is not read).
 
-    python -m bench.bench_partial [--rooms 30] [--images DIR ...]
+    python -m bench.bench_partial [--rooms 30] [--tilts handheld|level] [--images DIR ...]
 
 (``DIR``: ``../shared/data/panoramas`` and ``../shared/data/hdri``)
 """
@@ -24,7 +26,9 @@ from service.evaluation import datasets, poses
 from service.geometry import sphere
 from service.io import codecs, pixels
 from service.io.partial import CroppedArea, place
+from service.pipeline.depth import DEFAULT_THRESHOLD_DEG
 from service.pipeline.engine import Engine
+from service.pipeline.upright import UprightResult
 from service.synthetic import generate
 
 FIRST_SEED = 8_100_000
@@ -50,11 +54,17 @@ def cropped(image: np.ndarray, area: CroppedArea) -> np.ndarray:
     return image[area.top : area.top + area.height][:, columns]
 
 
+def rotated(result: UprightResult) -> bool:
+    """Whether ``/pipeline`` would rotate the panorama by this answer."""
+    return sphere.tilt_deg(result.vector) >= DEFAULT_THRESHOLD_DEG and not result.abstained
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rooms", type=int, default=30)
     parser.add_argument("--height", type=int, default=512)
     parser.add_argument("--images", nargs="*", default=[], help="real panorama folders")
+    parser.add_argument("--tilts", choices=("handheld", "level"), default="handheld")
     args = parser.parse_args()
     engine = Engine.load(with_depth=False)
     scenes = [
@@ -68,21 +78,28 @@ def main() -> None:
             image = pixels.resize_image(image, (args.height, 2 * args.height))
             scenes.append((f"{panorama.kind} {panorama.path.name}", image))
     vectors = poses.handheld_poses(len(scenes), 1, 23)[0]
-    angles: dict[str, list[tuple[str, float, float, float]]] = {name: [] for name, *_ in CROPS}
+    if args.tilts == "level":
+        vectors = np.tile([0.0, 0.0, 1.0], (len(scenes), 1))
+    angles: dict[str, list[tuple]] = {name: [] for name, *_ in CROPS}
     worst: dict[str, tuple[float, str]] = {name: (0.0, "") for name, *_ in CROPS}
     for k, (label, upright) in enumerate(scenes):
-        tilted = poses.tilt(upright, vectors[k])
-        full = engine.estimate_upright(tilted).vector
         rng = np.random.default_rng(k)
+        if args.tilts == "level":
+            tilted = poses.level_view(upright, rng)
+        else:
+            tilted = poses.tilt(upright, vectors[k])
+        full = engine.estimate_upright(tilted)
         for crop in CROPS:
             area = crop_area(tilted.shape[1], tilted.shape[0], crop, rng)
             canvas, valid = place(cropped(tilted, area), area)
-            vector = engine.estimate_upright(canvas, valid=valid).vector
-            angle = float(sphere.angular_error_deg(vector, full))
-            errors = [float(sphere.angular_error_deg(u, vectors[k])) for u in (full, vector)]
-            angles[crop[0]].append((label.split()[0], angle, *errors))
+            part = engine.estimate_upright(canvas, valid=valid)
+            angle = float(sphere.angular_error_deg(part.vector, full.vector))
+            errors = [float(sphere.angular_error_deg(r.vector, vectors[k])) for r in (full, part)]
+            turned = [rotated(full), rotated(part)]
+            angles[crop[0]].append((label.split()[0], angle, *errors, *turned))
             worst[crop[0]] = max(worst[crop[0]], (angle, label))
-    print(f"{len(scenes)} scenes ({args.rooms} synthetic rooms), handheld tilts 3-30 deg")
+    tilts = "level (yaw, mirror)" if args.tilts == "level" else "handheld tilts 3-30 deg"
+    print(f"{len(scenes)} scenes ({args.rooms} synthetic rooms), {tilts}")
     for name, rows in angles.items():
         print(
             f"{name}: median {np.median([r[1] for r in rows]):.2f} deg from the full answer, "
@@ -95,7 +112,9 @@ def main() -> None:
                     f"  {group:<8} {len(values):4d}: within 1 deg of the full answer "
                     f"{100 * np.mean(values[:, 0] < 1):5.1f}%; under 5 deg of the truth: full "
                     f"{100 * np.mean(values[:, 1] < 5):5.1f}%, partial "
-                    f"{100 * np.mean(values[:, 2] < 5):5.1f}%"
+                    f"{100 * np.mean(values[:, 2] < 5):5.1f}%; rotated: full "
+                    f"{100 * np.mean(values[:, 3]):5.1f}%, partial "
+                    f"{100 * np.mean(values[:, 4]):5.1f}%"
                 )
 
 
