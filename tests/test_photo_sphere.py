@@ -353,6 +353,9 @@ def test_a_partial_panorama_is_answered_in_its_full_sphere(server, tmp_path):
     depth = codecs.decode_depth_exr(base64.b64decode(body["depth"]["data"]))
     assert depth.shape == image.shape[:2]
     assert np.all(depth[~captured] == 0) and np.mean(depth[captured] > 0) > 0.95
+    as_given = codecs.decode_depth_exr(post(url, "/depth", crop).content)  # no alignment
+    assert as_given.shape == image.shape[:2]
+    assert np.all(as_given[~captured] == 0) and np.mean(as_given[captured] > 0) > 0.95
 
 
 def test_inconsistent_cropped_area_fields_get_their_own_422(server, tmp_path):

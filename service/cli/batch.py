@@ -102,7 +102,7 @@ class LocalRunner:
                 up = None if abstained else np.array([0.0, 0.0, 1.0])
                 yield "aligned", aligned_file(decoded, aligned, up, "jpeg", keep_location)[0]
         elif args.command == "depth":
-            yield "depth", (self.engine.estimate_depth(image).depth, None)
+            yield "depth", (self.engine.estimate_depth(image, valid).depth, None)
         else:
             pipeline = PipelineOptions(
                 options,

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -172,9 +172,13 @@ class Engine:
             valid=valid,
         )
 
-    def estimate_depth(self, image: np.ndarray) -> DepthPrediction:
-        """Depth of the panorama as given (no alignment), at its own size."""
-        return self._depth_model().predict(image, self._helpers)
+    def estimate_depth(self, image: np.ndarray, valid: np.ndarray | None = None) -> DepthPrediction:
+        """Depth of the panorama as given (no alignment), at its own size; ``valid``: the
+        captured pixels of a partial panorama, the depth 0 elsewhere."""
+        prediction = self._depth_model().predict(image, self._helpers)
+        if valid is None:
+            return prediction
+        return replace(prediction, depth=prediction.depth * valid)
 
     def upright_source(
         self, options: UprightOptions, vector: np.ndarray | None, pose: MetadataPose | None

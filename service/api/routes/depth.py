@@ -41,7 +41,7 @@ async def depth(
 
     def work() -> Response:
         decoded, _ = timed_decode(data, resources.settings.decode_limits())
-        prediction = resources.engine.estimate_depth(decoded.image)
+        prediction = resources.engine.estimate_depth(decoded.image, decoded.valid)
         resources.metrics.record_inference("depth", prediction.inference_ms / 1000)
         body = encode_depth(prediction.depth, depth_format, resources.settings.exr_mantissa_bits)
         headers = {"X-Depth-Unit": resources.engine.depth_unit}
