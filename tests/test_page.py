@@ -130,6 +130,38 @@ def test_a_dropped_panorama_shows_the_api_answer_and_its_views(browser_and_url, 
     page.close()
 
 
+def test_a_partial_photo_sphere_is_shown_with_its_horizon(browser_and_url, tmp_path):
+    browser, url = browser_and_url
+    room = generate(9, height=256, kind="indoor").rgb
+    v = sphere.pitch_roll_to_vector(18.0, 6.0)
+    tilted = resample.rotate(room, sphere.align_rotation(v).T)
+    path = tmp_path / "phone.jpg"
+    codecs.write_image(path, tilted[40:216, 64:448])
+    subprocess.run(
+        [
+            "exiftool",
+            "-q",
+            "-overwrite_original",
+            "-XMP-GPano:FullPanoWidthPixels=512",
+            "-XMP-GPano:FullPanoHeightPixels=256",
+            "-XMP-GPano:CroppedAreaImageWidthPixels=384",
+            "-XMP-GPano:CroppedAreaImageHeightPixels=176",
+            "-XMP-GPano:CroppedAreaLeftPixels=64",
+            "-XMP-GPano:CroppedAreaTopPixels=40",
+            str(path),
+        ],
+        check=True,
+    )
+    page, errors = open_page(browser, url)
+    page.set_input_files("#file", str(path))
+    page.wait_for_selector("body[data-result]", timeout=120_000)
+    shown = json.loads(page.get_attribute("body", "data-result"))
+    assert shown["input"]["partial"]
+    assert drawn(page, "#horizon") > 0.5 and drawn(page, "#sphere") > 5.0
+    assert not errors, errors
+    page.close()
+
+
 def test_a_refused_upload_shows_the_services_error(browser_and_url, tmp_path):
     browser, url = browser_and_url
     page, _ = open_page(browser, url)

@@ -118,22 +118,26 @@ function drawDepth(exrBytes, answer) {
     : `Depth along the ray (relative: ${answer.scale_reason || "the model's scale is not metres"}; colour map viridis)`;
 }
 
-/** The horizon on the input: for every longitude, the latitude where d . v = 0. */
-function drawHorizon(v) {
+/** The horizon on the input: for every longitude, the latitude where d . v = 0. A partial
+ * photo sphere's input is a window of its full canvas (the answer's input.photo_sphere). */
+function drawHorizon(v, partial) {
   const img = $("input-image");
   const canvas = $("horizon");
   canvas.width = img.naturalWidth;
   canvas.height = img.naturalHeight;
   const context = canvas.getContext("2d");
   const [w, h] = [canvas.width, canvas.height];
+  const scale = partial ? w / partial.cropped_width : 1;
+  const [fullW, fullH] = partial ? [2 * partial.full_height * scale, partial.full_height * scale] : [w, h];
+  const [left, top] = partial ? [(partial.cropped_left || 0) * scale, (partial.cropped_top || 0) * scale] : [0, 0];
   context.clearRect(0, 0, w, h);
   context.strokeStyle = "#ff2d95";
   context.lineWidth = Math.max(2, w / 400);
   context.beginPath();
   for (let u = 0; u <= w; u += Math.max(1, w / 720)) {
-    const lon = (2 * Math.PI * (u + 0.5)) / w - Math.PI;
+    const lon = (2 * Math.PI * (((u + left) % fullW) + 0.5)) / fullW - Math.PI;
     const lat = Math.atan2(-(Math.cos(lon) * v[0] - Math.sin(lon) * v[1]), v[2]);
-    const r = ((Math.PI / 2 - lat) * h) / Math.PI - 0.5;
+    const r = ((Math.PI / 2 - lat) * fullH) / Math.PI - 0.5 - top;
     if (u === 0) context.moveTo(u, r); else context.lineTo(u, r);
   }
   context.stroke();
@@ -354,7 +358,8 @@ async function submit(file) {
     state.urls.push(original);
     const alignedUrl = blobUrl(aligned);
     $("results").hidden = false;
-    $("input-image").onload = () => drawHorizon(json.upright);
+    const partial = json.input.partial ? json.input.photo_sphere : null;
+    $("input-image").onload = () => drawHorizon(json.upright, partial);
     $("input-image").src = original;
     $("aligned-image").src = alignedUrl;
     drawDepth(exr.bytes, json);
