@@ -116,7 +116,7 @@ def metadata_ms(body: bytes, repeats: int = 30) -> tuple[float, float]:
     shape = decoded.image.shape
 
     def write() -> None:
-        with_metadata(decoded, encoded, shape, up, "jpeg", False)
+        with_metadata(decoded.metadata, encoded, shape, up, "jpeg", False)
 
     return median_ms(read, repeats), median_ms(write, repeats)
 

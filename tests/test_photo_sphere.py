@@ -21,6 +21,7 @@ from service.cli.main import main
 from service.geometry import resample, sphere
 from service.io import codecs, metadata, xmp
 from service.io.decode import DecodeLimits, decode_panorama
+from service.pipeline.photo_sphere import metadata_pose
 from service.synthetic import generate
 from tests.hostile import rss_mb, xmp_cases
 from tests.server import running_server
@@ -409,3 +410,19 @@ def test_the_batch_command_answers_a_partial_photo_sphere_with_its_metadata(
     assert tags["XMP-GPano:FullPanoWidthPixels"] == 512
     assert tags["XMP-GPano:PosePitchDegrees"] == 0 and tags["XMP-GPano:PoseRollDegrees"] == 0
     assert (out / "phone.glb").read_bytes()[:4] == b"glTF"
+
+
+def test_the_rotate_command_writes_the_pose_it_made(tmp_path):
+    room, tilted, level = tmp_path / "room.jpg", tmp_path / "tilted.jpg", tmp_path / "level.webp"
+    codecs.write_image(room, generate(3, height=128, kind="indoor").rgb)
+    exiftool_write(room, "-IFD0:Make=RICOH", "-XMP-GPano:PoseHeadingDegrees=70")
+    assert main(["rotate", str(room), str(tilted), "--pitch-roll", "20", "-35"]) == 0
+    found = decode_panorama(tilted.read_bytes(), DecodeLimits()).metadata
+    pose = metadata_pose(found.photo_sphere)
+    assert (pose.pitch_deg, pose.roll_deg, pose.heading_deg) == (20.0, 35.0, 70.0)
+    assert sphere.angular_error_deg(pose.vector, sphere.pitch_roll_to_vector(20, -35)) < 1e-3
+    up = ",".join(map(str, pose.vector))
+    assert main(["rotate", str(tilted), str(level), "--align", *up.split(",")]) == 0
+    tags = exiftool(str(level))
+    assert tags["XMP-GPano:PosePitchDegrees"] == 0 and tags["XMP-GPano:PoseRollDegrees"] == 0
+    assert tags["IFD0:Make"] == "RICOH"

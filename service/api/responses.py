@@ -125,20 +125,20 @@ def aligned_file(
     ``keep_location``) and ICC profile. Returns the bytes and notes on what was not kept."""
     encoded_image = codecs.encode_image(image, EXTENSIONS[image_format])
     return with_metadata(
-        decoded, encoded_image, image.shape, output_vector, image_format, keep_location
+        decoded.metadata, encoded_image, image.shape, output_vector, image_format, keep_location
     )
 
 
 def with_metadata(
-    decoded: DecodedImage,
+    found: metadata.ImageMetadata,
     encoded_image: bytes,
     shape: tuple[int, ...],
     output_vector: np.ndarray | None,
     image_format: str,
     keep_location: bool,
 ) -> tuple[bytes, list[str]]:
-    """The metadata of ``aligned_file`` written into an aligned image already encoded."""
-    found = decoded.metadata
+    """The metadata of ``aligned_file`` (the input's: ``found``) written into an aligned
+    image already encoded."""
     exif, note = metadata.output_exif(found.exif, keep_location)
     packet = xmp.write_packet(output_photo_sphere(found.photo_sphere, shape, output_vector))
     written = metadata.embed_metadata(encoded_image, image_format, exif, found.icc, packet)

@@ -7,7 +7,12 @@ import os
 import sys
 import tempfile
 from collections.abc import Sequence
+from pathlib import Path
 
+import numpy as np
+
+from service.api.responses import with_metadata
+from service.api.settings import Settings
 from service.cli import archive, batch
 from service.cli import synthetic as synth_cli
 from service.cli import training as training_commands
@@ -15,10 +20,20 @@ from service.evaluation import depth as eval_depth
 from service.evaluation import upright as eval_upright
 from service.geometry import resample, sphere
 from service.io import codecs
+from service.io.decode import oriented
+from service.io.header import read_header
+from service.io.metadata import read_metadata
+
+METADATA_FORMATS = {".jpg": "jpeg", ".jpeg": "jpeg", ".png": "png", ".webp": "webp"}
 
 
 def _rotate(args: argparse.Namespace) -> int:
-    image = codecs.read_image(args.input)
+    """Rotate a panorama as it is shown (its EXIF orientation applied). A JPEG, PNG or WebP
+    output carries the input's EXIF and ICC profile and Photo Sphere XMP giving its own pose:
+    level after ``--align``, the tilt given otherwise."""
+    data = Path(args.input).read_bytes()
+    header = read_header(data)
+    image = oriented(codecs.decode_image(data), header.orientation)
     if args.pitch_roll is not None:
         v = sphere.pitch_roll_to_vector(*args.pitch_roll)
     else:
@@ -28,10 +43,18 @@ def _rotate(args: argparse.Namespace) -> int:
     # its up vector becomes v is I_v(d) = I(Q(v) d) = rotate(I, Q(v)^T).
     matrix = q if args.align is not None else q.T
     out_hw = (args.height, 2 * args.height) if args.height else None
-    codecs.write_image(
-        args.output,
-        resample.rotate(image, matrix, out_hw, interpolation=args.interpolation, threads=0),
-    )
+    rotated = resample.rotate(image, matrix, out_hw, interpolation=args.interpolation, threads=0)
+    output = Path(args.output)
+    image_format = METADATA_FORMATS.get(output.suffix.lower())
+    if image_format is None:
+        codecs.write_image(output, rotated)
+    else:
+        up = np.array([0.0, 0.0, 1.0]) if args.align is not None else v
+        found = read_metadata(data, header.format)
+        encoded = codecs.encode_image(rotated, output.suffix.lower())
+        keep_location = Settings().keep_location
+        written, _ = with_metadata(found, encoded, rotated.shape, up, image_format, keep_location)
+        output.write_bytes(written)
     print(f"wrote {args.output} (tilt {sphere.tilt_deg(v):.2f} deg)")
     return 0
 
@@ -78,8 +101,6 @@ def _serve(args: argparse.Namespace) -> int:
     (``PROMETHEUS_MULTIPROC_DIR``, prometheus_client's multiprocess mode). On SIGTERM it stops
     accepting connections and lets requests in flight finish (``graceful_timeout_s``)."""
     import uvicorn
-
-    from service.api.settings import Settings
 
     with tempfile.TemporaryDirectory(prefix="upright360-metrics-") as metrics_dir:
         if args.workers > 1:
