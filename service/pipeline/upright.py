@@ -11,7 +11,9 @@ the frame, and a model trained for exactly that decision picks its axis and sign
 1. The CNN's single view gives the prior v0; the lines search within 30 degrees of it, then
    within ``WIDE_GATE_DEG`` with Manhattan evidence only; failing both, the strongest room
    frame anywhere (Manhattan evidence, any direction). Where that finds nothing, the CNN's
-   exact views (column shifts, mirrors), less often far off, give v0 for a second search.
+   exact views (column shifts, mirrors), less often far off, give v0 for a second search; on
+   a partial panorama's canvas, which the CNN sees mostly black, the prior's centre gives v0
+   for a third (not under the uniform prior).
 2. A vertical or frame found: AxisUp decides among its signed axes (``choose_axis``); an axis
    other than the vertical found is polished by the lines around it.
 3. No lines: the CNN's horizon views answer, and AxisUp checks their sign; where it sees the
@@ -230,7 +232,8 @@ def estimate_upright(
     in two halves at once, the second on one of them.
     ``model_input``: ``image`` at the model's input size, if the caller has it already (AxisUp
     shares it when its size is the same). ``valid``: a partial panorama's captured pixels
-    (None: all); the lines count only inside them (``segments_within``).
+    (None: all); the lines count only inside them (``segments_within``), and are searched
+    around the prior's centre too where the CNN's views find nothing.
     """
     if not refine:
         if model_input is None:
@@ -277,6 +280,19 @@ def estimate_upright(
         refine_ms += (time.perf_counter() - start) * 1000.0
         if refinement.refined:
             break
+    if not refinement.refined and valid is not None and not orientation.uniform:
+        # a partial canvas, mostly black to the CNN: the lines searched around the prior too
+        start = time.perf_counter()
+        refinement, decision = refine_estimate(
+            np.asarray(orientation.centre),
+            segments,
+            axis_model,
+            axis_input,
+            axis_views,
+            pool,
+            orientation,
+        )
+        refine_ms += (time.perf_counter() - start) * 1000.0
     if refinement.refined:
         raw = combined_confidence(
             prior.confidence, refinement.confidence, refinement.correction_deg
