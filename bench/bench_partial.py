@@ -79,7 +79,7 @@ def main() -> None:
             scenes.append((f"{panorama.kind} {panorama.path.name}", image))
     vectors = poses.handheld_poses(len(scenes), 1, 23)[0]
     if args.tilts == "level":
-        vectors = np.tile([0.0, 0.0, 1.0], (len(scenes), 1))
+        vectors = np.tile(sphere.UP, (len(scenes), 1))
     angles: dict[str, list[tuple]] = {name: [] for name, *_ in CROPS}
     worst: dict[str, tuple[float, str]] = {name: (0.0, "") for name, *_ in CROPS}
     for k, (label, upright) in enumerate(scenes):

@@ -106,7 +106,7 @@ def metadata_ms(body: bytes, repeats: int = 30) -> tuple[float, float]:
     medians in ms: reading its metadata blocks and cropped area at decoding, and writing the
     metadata into the aligned JPEG once encoded (``responses.with_metadata``)."""
     decoded = decode_panorama(body, Settings().decode_limits())
-    up = np.array([0.0, 0.0, 1.0])
+    up = sphere.UP
 
     def read() -> None:
         found = metadata.read_metadata(body, "jpeg")

@@ -133,8 +133,13 @@ def extended_xmp_jpeg(jpeg: bytes, declared: int) -> bytes:
         f'xmpNote:HasExtendedXMP="{guid}"'.encode(),
     )
     data = with_xmp(jpeg, "jpeg", main)
-    body = metadata.EXTENDED_XMP_PREFIX + guid.encode() + struct.pack(">II", declared, 0) + b"<x/>"
-    return data[:2] + b"\xff\xe1" + struct.pack(">H", len(body) + 2) + body + data[2:]
+    return data[:2] + extended_xmp_segment(guid, declared, 0, b"<x/>") + data[2:]
+
+
+def extended_xmp_segment(guid: str, total: int, offset: int, part: bytes) -> bytes:
+    """A JPEG APP1 Extended XMP segment: ``part`` at ``offset`` of a ``total``-byte packet."""
+    body = metadata.EXTENDED_XMP_PREFIX + guid.encode() + struct.pack(">II", total, offset) + part
+    return b"\xff\xe1" + struct.pack(">H", len(body) + 2) + body
 
 
 def xmp_cases() -> list[Case]:

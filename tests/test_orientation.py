@@ -168,12 +168,14 @@ def test_a_line_free_tilted_answer_abstains_and_is_left_as_it_is(engine):
     assert not (upright.refinement and upright.refinement.refined)
     assert sphere.tilt_deg(upright.vector) > 14.0
     assert upright.abstained and upright.flipped_suspect and "CNN" in upright.abstain_reason
-    assert np.array_equal(engine.align_estimate(image, upright), image)  # output=image too
+    aligned, _ = engine.align_answer(image, upright.vector, upright)
+    assert np.array_equal(aligned, image)  # output=image too
     result = engine.run_pipeline(image, PipelineOptions())
     assert not result.applied and result.applied_reason.startswith("abstained")
     assert np.array_equal(result.aligned_image, image)
     anything = engine.run_pipeline(image, PipelineOptions(UprightOptions(orientation="any")))
     assert anything.applied and not anything.upright.abstained
-    assert not np.array_equal(engine.align_estimate(image, anything.upright), image)
+    answer = anything.upright
+    assert not np.array_equal(engine.align_answer(image, answer.vector, answer)[0], image)
     level = engine.estimate_upright(sky_and_ground(), UprightOptions())
     assert sphere.tilt_deg(level.vector) < 5.0 and not level.abstained

@@ -8,7 +8,6 @@ import base64
 import json
 import math
 import shutil
-import struct
 import subprocess
 from pathlib import Path
 
@@ -23,7 +22,7 @@ from service.io import codecs, metadata, xmp
 from service.io.decode import DecodeLimits, decode_panorama
 from service.pipeline.photo_sphere import metadata_pose
 from service.synthetic import generate
-from tests.hostile import rss_mb, xmp_cases
+from tests.hostile import extended_xmp_segment, rss_mb, xmp_cases
 from tests.server import running_server
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
@@ -153,11 +152,7 @@ def test_extended_xmp_is_assembled_from_its_chunks(tmp_path):
         metadata.embed_metadata(codecs.encode_image(rgb, ".jpg"), "jpeg", None, None, main)
     )
     for offset, part in ((half, extended[half:]), (0, extended[:half])):  # out of order
-        body = (
-            metadata.EXTENDED_XMP_PREFIX + guid.encode() + struct.pack(">II", len(extended), offset)
-        )
-        segment = b"\xff\xe1" + struct.pack(">H", len(body) + len(part) + 2) + body + part
-        data[2:2] = segment
+        data[2:2] = extended_xmp_segment(guid, len(extended), offset, part)
     path = tmp_path / "extended.jpg"
     path.write_bytes(bytes(data))
     found = metadata.read_metadata(bytes(data), "jpeg").photo_sphere

@@ -87,19 +87,10 @@ class LocalRunner:
         )
         keep_location = self.settings.keep_location
         if args.command == "upright":
-            v, _ = self.engine.upright_source(options, None, pose)
-            result = None
-            if v is None:
-                result = self.engine.estimate_upright(image, options, pose=pose, valid=valid)
+            v, result = self.engine.answer_upright(image, options, pose, valid)
             yield "json", upright_response(decoded, result, decode_ms, v).model_dump()
             if args.aligned:
-                abstained = result is not None and result.abstained
-                aligned = (
-                    image
-                    if abstained
-                    else self.engine.align(image, v if result is None else result.vector)
-                )
-                up = None if abstained else np.array([0.0, 0.0, 1.0])
+                aligned, up = self.engine.align_answer(image, v, result)
                 yield "aligned", aligned_file(decoded, aligned, up, "jpeg", keep_location)[0]
         elif args.command == "depth":
             yield "depth", (self.engine.estimate_depth(image, valid).depth, None)

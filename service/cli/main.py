@@ -9,8 +9,6 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
 from service.api.responses import with_metadata
 from service.api.settings import Settings
 from service.cli import archive, batch
@@ -49,7 +47,7 @@ def _rotate(args: argparse.Namespace) -> int:
     if image_format is None:
         codecs.write_image(output, rotated)
     else:
-        up = np.array([0.0, 0.0, 1.0]) if args.align is not None else v
+        up = sphere.UP if args.align is not None else v
         found = read_metadata(data, header.format)
         encoded = codecs.encode_image(rotated, output.suffix.lower())
         keep_location = Settings().keep_location

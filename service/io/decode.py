@@ -50,8 +50,7 @@ class DecodedImage:
     """A decoded H x 2H panorama (grey or RGB, uint8 or uint16) and what was done to it;
     ``width`` x ``height`` is the upload's own size, as a viewer shows it. ``metadata``: the
     file's EXIF, ICC profile and Photo Sphere properties; ``valid``: for a partial panorama,
-    which pixels of the full canvas ``image`` were captured (None: all), and ``area``
-    where."""
+    which pixels of the full canvas ``image`` were captured (None: all)."""
 
     image: np.ndarray
     format: str
@@ -60,7 +59,6 @@ class DecodedImage:
     notes: list[str] = field(default_factory=list)
     metadata: ImageMetadata = field(default_factory=ImageMetadata)
     valid: np.ndarray | None = None
-    area: partial.CroppedArea | None = None
 
 
 def oriented(image: np.ndarray, orientation: int) -> np.ndarray:
@@ -132,9 +130,7 @@ def decode_panorama(data: bytes, limits: DecodeLimits) -> DecodedImage:
         image = pixels.resize_image(image, (height, 2 * height))
         notes.append(f"resized from {width}x{height} to {2 * height}x{height} to be exactly 2:1")
     shown_width, shown_height = header.shown_size
-    return DecodedImage(
-        image, header.format, shown_width, shown_height, notes, metadata, valid, area
-    )
+    return DecodedImage(image, header.format, shown_width, shown_height, notes, metadata, valid)
 
 
 def _float_to_16bit(image: np.ndarray, notes: list[str]) -> np.ndarray:

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from PIL import Image
 
 from service.io import xmp
+from service.io.header import EXIF_ORIENTATION
 from service.io.xmp import MAX_XMP_BYTES, PhotoSphere, XmpError
 
 EXIF_PREFIX = b"Exif\x00\x00"
@@ -28,7 +29,6 @@ PNG_XMP_KEYWORD = b"XML:com.adobe.xmp"
 MAX_ICC_BYTES = 4 << 20
 MAX_EXIF_BYTES = 1 << 20
 _JPEG_CHUNK = 65533 - 2  # the largest APPn payload
-EXIF_ORIENTATION = 0x0112
 EXIF_GPS_IFD = 0x8825
 
 

@@ -41,8 +41,7 @@ class PipelineResult:
     (de-rotated), or the aligned depth when ``derotate`` is off; ``depth_metric``: whether the
     depth values are metres (scaled from the floor, or the depth manifest's ``metric``) or
     relative; ``scale``: how (``metric.MetricScale``); ``source``: where ``vector`` came from
-    (``request``, ``metadata`` or ``image``, ``pipeline.photo_sphere``); ``valid``: the captured
-    pixels of a partial panorama in the input's frame (None: all).
+    (``request``, ``metadata`` or ``image``, ``pipeline.photo_sphere``).
     """
 
     vector: np.ndarray
@@ -58,7 +57,6 @@ class PipelineResult:
     scale: MetricScale
     timings_ms: dict[str, float] = field(default_factory=dict)
     source: str = "image"
-    valid: np.ndarray | None = None
 
     @property
     def depth_in_aligned_frame(self) -> bool:
@@ -77,7 +75,7 @@ class PipelineResult:
         """The up vector of ``aligned_image``: +z when rotated, the input's when left as it
         is with a trusted vector, None where the estimate abstained (unknown)."""
         if self.applied:
-            return np.array([0.0, 0.0, 1.0])
+            return sphere.UP.copy()
         return self.vector if self.vector_trusted else None
 
     @cached_property
@@ -170,7 +168,6 @@ def run_pipeline(
         scale=scale,
         timings_ms=timings,
         source=source,
-        valid=valid,
     )
 
 

@@ -192,6 +192,21 @@ class Engine:
             return pose.vector, "metadata"
         return None, "image"
 
+    def answer_upright(
+        self,
+        image: np.ndarray,
+        options: UprightOptions,
+        pose: MetadataPose | None = None,
+        valid: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, UprightResult | None]:
+        """/upright's vector and its estimate: the file's ``pose`` as it is under
+        ``metadata=use`` (no estimate: None), else ``estimate_upright``'s."""
+        v, _ = self.upright_source(options, None, pose)
+        if v is not None:
+            return v, None
+        result = self.estimate_upright(image, options, pose=pose, valid=valid)
+        return result.vector, result
+
     def run_pipeline(
         self,
         image: np.ndarray,
@@ -227,10 +242,15 @@ class Engine:
         """The panorama rotated so that its up vector ``v`` points up: rotate(I, Q(v))."""
         return resample.rotate(image, sphere.align_rotation(v), threads=self.image_threads)
 
-    def align_estimate(self, image: np.ndarray, result: UprightResult) -> np.ndarray:
-        """The panorama aligned with an estimate's vector, or as it is where the estimate
-        abstained (as ``/pipeline`` leaves it)."""
-        return image if result.abstained else self.align(image, result.vector)
+    def align_answer(
+        self, image: np.ndarray, v: np.ndarray, result: UprightResult | None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """The panorama aligned with an answer's vector ``v`` and the aligned image's up
+        vector (+z); where its estimate ``result`` abstained, the panorama as it is (as
+        ``/pipeline`` leaves it) and None (its up vector unknown)."""
+        if result is not None and result.abstained:
+            return image, None
+        return self.align(image, v), sphere.UP.copy()
 
     def warm_up(self) -> None:
         """One small pass through every model (the first call of a session is slow)."""

@@ -35,10 +35,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from service.geometry import sphere
+
 ORIENTATIONS = ("upright", "any")
 DEFAULT_ORIENTATION = "upright"
 METADATA_SIGMA_DEG = 5.0  # a camera IMU's pose error is a degree or two; stitching adds some
-UP = (0.0, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -73,7 +74,7 @@ class OrientationPrior:
     evidence_power: float = 1.0
     abstain_below: float = 0.0
     level_deg: float = 5.0
-    centre: tuple[float, float, float] = UP
+    centre: tuple[float, float, float] = tuple(sphere.UP)
     _norm: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

@@ -1,4 +1,5 @@
-"""What the estimating routes share: the documented error answers and the timed decode."""
+"""What the estimating routes share: the documented error answers, the upright estimate's
+query options and the timed decode."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ from fastapi import Query
 
 from service.api.schemas import ErrorResponse
 from service.io.decode import DecodedImage, DecodeLimits, decode_panorama
+from service.pipeline.orientation import DEFAULT_ORIENTATION
+from service.pipeline.photo_sphere import DEFAULT_METADATA_USE
 
 ERROR_RESPONSES = {
     status: {"model": ErrorResponse, "description": text}
@@ -21,8 +24,16 @@ ERROR_RESPONSES = {
 }
 
 
+MODEL_QUERY = Query("vectorup")
+AUGMENT_QUERY = Query(True, description="test-time augmentation: 16 horizon views")
+REFINE_QUERY = Query(True, description="sharpen with vanishing points of line segments")
+ORIENTATION_QUERY = Query(
+    DEFAULT_ORIENTATION,
+    description="the prior over the camera's pose: upright (level or handheld captures; "
+    "may abstain) or any (ceiling mounts, drones, tumbling cameras)",
+)
 METADATA_QUERY = Query(
-    "prior",
+    DEFAULT_METADATA_USE,
     description="the camera pose in the file's Photo Sphere XMP, if any: prior (the image "
     "decides, weighed by a prior centred on the pose), use (the pose as it is, no upright "
     "model), ignore",

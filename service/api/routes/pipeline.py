@@ -19,7 +19,15 @@ from service.api.responses import (
     point_cloud,
     scene_mesh,
 )
-from service.api.routes.common import ERROR_RESPONSES, METADATA_QUERY, timed_decode
+from service.api.routes.common import (
+    AUGMENT_QUERY,
+    ERROR_RESPONSES,
+    METADATA_QUERY,
+    MODEL_QUERY,
+    ORIENTATION_QUERY,
+    REFINE_QUERY,
+    timed_decode,
+)
 from service.api.schemas import (
     ImageFormat,
     MetadataUse,
@@ -33,7 +41,6 @@ from service.errors import InputError
 from service.geometry import mesh
 from service.io import codecs
 from service.pipeline.engine import PipelineOptions, UprightOptions, parse_upright_vector
-from service.pipeline.orientation import DEFAULT_ORIENTATION
 from service.pipeline.photo_sphere import metadata_pose
 
 router = APIRouter(dependencies=API_KEY)
@@ -59,14 +66,10 @@ async def pipeline(
     derotate: bool = Query(True, description="rotate the depth back onto the input"),
     image_format: ImageFormat = Query("jpeg", description="format of the aligned image"),
     upright: str | None = Query(None, description="the caller's up vector 'x,y,z' (an IMU)"),
-    model: ModelChoice = Query("vectorup"),
-    augment: bool = Query(True, description="test-time augmentation: 16 horizon views"),
-    refine: bool = Query(True, description="sharpen with vanishing points of line segments"),
-    orientation: Orientation = Query(
-        DEFAULT_ORIENTATION,
-        description="the prior over the camera's pose: upright (level or handheld captures; "
-        "may abstain) or any (ceiling mounts, drones, tumbling cameras)",
-    ),
+    model: ModelChoice = MODEL_QUERY,
+    augment: bool = AUGMENT_QUERY,
+    refine: bool = REFINE_QUERY,
+    orientation: Orientation = ORIENTATION_QUERY,
     metadata: MetadataUse = METADATA_QUERY,
     metric: bool = Query(
         True, description="depth in metres from the floor below the camera (else relative)"

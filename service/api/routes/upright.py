@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
-import numpy as np
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
 
 from service.api.resources import API_KEY, ResourcesDep
 from service.api.responses import MEDIA_TYPES, aligned_file, upright_response
-from service.api.routes.common import ERROR_RESPONSES, METADATA_QUERY, timed_decode
+from service.api.routes.common import (
+    AUGMENT_QUERY,
+    ERROR_RESPONSES,
+    METADATA_QUERY,
+    MODEL_QUERY,
+    ORIENTATION_QUERY,
+    REFINE_QUERY,
+    timed_decode,
+)
 from service.api.schemas import (
     ImageFormat,
     MetadataUse,
@@ -18,7 +25,6 @@ from service.api.schemas import (
 )
 from service.api.uploads import REQUEST_BODY, read_upload
 from service.pipeline.engine import UprightOptions
-from service.pipeline.orientation import DEFAULT_ORIENTATION
 from service.pipeline.photo_sphere import metadata_pose
 
 router = APIRouter(dependencies=API_KEY)
@@ -39,14 +45,10 @@ router = APIRouter(dependencies=API_KEY)
 async def upright(
     resources: ResourcesDep,
     request: Request,
-    model: ModelChoice = Query("vectorup"),
-    augment: bool = Query(True, description="test-time augmentation: 16 horizon views"),
-    refine: bool = Query(True, description="sharpen with vanishing points of line segments"),
-    orientation: Orientation = Query(
-        DEFAULT_ORIENTATION,
-        description="the prior over the camera's pose: upright (level or handheld captures; "
-        "may abstain) or any (ceiling mounts, drones, tumbling cameras)",
-    ),
+    model: ModelChoice = MODEL_QUERY,
+    augment: bool = AUGMENT_QUERY,
+    refine: bool = REFINE_QUERY,
+    orientation: Orientation = ORIENTATION_QUERY,
     metadata: MetadataUse = METADATA_QUERY,
     output: str = Query(
         "json", pattern="^(json|image)$", description="json, or the aligned image itself"
@@ -61,31 +63,22 @@ async def upright(
     def work() -> Response:
         decoded, decode_ms = timed_decode(data, resources.settings.decode_limits())
         pose = metadata_pose(decoded.metadata.photo_sphere)
-        v, _ = engine.upright_source(options, None, pose)
-        result = None
-        if v is None:
-            result = engine.estimate_upright(decoded.image, options, pose=pose, valid=decoded.valid)
+        v, result = engine.answer_upright(decoded.image, options, pose, decoded.valid)
+        if result is not None:
             resources.metrics.record_inference(model, result.timings_ms["upright"] / 1000)
         body = upright_response(decoded, result, decode_ms, v)
         if output == "json":
             return Response(body.model_dump_json(), media_type="application/json")
-        abstained = result is not None and result.abstained
-        up = np.asarray(body.upright)
-        aligned = decoded.image if abstained else engine.align(decoded.image, up)
-        content, _ = aligned_file(
-            decoded,
-            aligned,
-            None if abstained else np.array([0.0, 0.0, 1.0]),
-            image_format,
-            resources.settings.keep_location,
-        )
+        aligned, up = engine.align_answer(decoded.image, v, result)
+        keep_location = resources.settings.keep_location
+        content, _ = aligned_file(decoded, aligned, up, image_format, keep_location)
         return Response(
             content,
             media_type=MEDIA_TYPES[image_format],
             headers={
                 "X-Upright": ",".join(f"{x:.6f}" for x in body.upright),
                 "X-Tilt-Deg": f"{body.tilt_deg:.4f}",
-                "X-Abstained": "true" if abstained else "false",
+                "X-Abstained": "true" if body.abstained else "false",
                 "X-Upright-Source": body.source,
             },
         )
