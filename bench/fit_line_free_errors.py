@@ -3,9 +3,10 @@
 On the training split's selection fold (never the validation split), each panorama gives
 ``--views`` level views (a random yaw and mirror) and as many handheld poses (3-30 degrees),
 every second one under the ``camera`` condition; the service's estimate runs under the
-``any`` prior, and the answers the lines did not refine are kept. Their angular errors are
-fitted by EM as two isotropic Gaussians on the tangent plane (Rayleigh densities of the error
-magnitude): the core's share and spread, and the tail's spread, degrees.
+``any`` prior, and the answers weighed as line-free are kept: those the lines did not refine,
+and those a weak vertical sharpened (``pipeline.upright.sharpen_line_free``). Their angular
+errors are fitted by EM as two isotropic Gaussians on the tangent plane (Rayleigh densities
+of the error magnitude): the core's share and spread, and the tail's spread, degrees.
 
     python -m bench.fit_line_free_errors --data ../shared/data/panoramas ../shared/data/hdri
 """
@@ -55,7 +56,8 @@ def main() -> None:
                 condition = "camera" if k % 2 else "none"
                 image = conditions.captured(view, v, condition, rng)
                 result = engine.estimate_upright(image, UprightOptions(orientation="any"))
-                if not (result.refinement and result.refinement.refined):
+                found = result.refinement
+                if not (found and found.refined) or found.weak:
                     errors.append(float(sphere.angular_error_deg(result.vector, v)))
     engine.close()
     share, core, tail = rayleigh_mixture(np.array(errors))

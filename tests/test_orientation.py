@@ -14,6 +14,7 @@ import pytest
 from service.evaluation import conditions, poses
 from service.evaluation.datasets import real_panoramas
 from service.geometry import sphere
+from service.geometry.vanishing import detect_segments, refine_upright
 from service.inference.axis import AXES
 from service.pipeline.engine import Engine, PipelineOptions, UprightOptions
 from service.pipeline.orientation import (
@@ -23,6 +24,7 @@ from service.pipeline.orientation import (
     OrientationPrior,
     orientation_prior,
 )
+from service.pipeline.upright import WEAK_GATE_DEG, sharpen_line_free
 from service.synthetic import generate
 from tests.conftest import MODELS, ROOT
 
@@ -179,3 +181,50 @@ def test_a_line_free_tilted_answer_abstains_and_is_left_as_it_is(engine):
     assert not np.array_equal(engine.align_answer(image, answer.vector, answer)[0], image)
     level = engine.estimate_upright(sky_and_ground(), UprightOptions())
     assert sphere.tilt_deg(level.vector) < 5.0 and not level.abstained
+
+
+def poles(count: int, height: int = 256) -> np.ndarray:
+    """``sky_and_ground`` with ``count`` thin dark vertical poles evenly spaced around, from 15
+    degrees below to 35 above the horizon: a true vertical, on too few distinct great circles
+    for the full search (an even count pairs them up, opposite poles on one circle)."""
+    image = sky_and_ground(height).astype(np.float64)
+    d = sphere.equirect_directions(height, 2 * height)
+    lat = np.degrees(sphere.latitudes(height))[:, None]
+    for lon in np.linspace(0.0, 2.0 * math.pi, count, endpoint=False) + 0.3:
+        foot = sphere.lonlat_to_direction(lon, 0.0)
+        on = np.abs(d @ np.cross(sphere.UP, foot)) < math.sin(math.radians(0.6))
+        image[on & (d @ foot > 0) & (lat > -15) & (lat < 35)] = 30.0
+    return np.clip(image, 0, 255).astype(np.uint8)
+
+
+def turned(v: np.ndarray, angle_deg: float) -> np.ndarray:
+    """``v`` turned by ``angle_deg`` towards +x (``v`` not along +-x)."""
+    side = np.cross(v, np.cross([1.0, 0.0, 0.0], v))
+    side /= np.linalg.norm(side)
+    a = math.radians(angle_deg)
+    return math.cos(a) * v + math.sin(a) * side
+
+
+def test_a_few_poles_sharpen_a_line_free_answer_which_is_still_weighed_as_one(engine):
+    v = sphere.pitch_roll_to_vector(-20.0, 12.0)
+    image = poles(5, 512)
+    image = poses.tilt(image, v)
+    segments = detect_segments(image)
+    near = turned(v, 6.0)
+    full = refine_upright(None, near, segments=segments)
+    assert not full.refined  # too few distinct lines for the full search
+    vector, found = sharpen_line_free(near, segments, full)
+    assert found.weak and found.refined and "weak vertical" in found.reason
+    assert sphere.angular_error_deg(vector, v) < 0.5
+    far = turned(v, WEAK_GATE_DEG + 4.0)  # the poles' vertical lies beyond the gate: kept
+    kept, refusal = sharpen_line_free(far, segments, full)
+    assert kept is far and refusal is full
+    paired = detect_segments(poses.tilt(poles(4, 512), v))  # 4 poles: 2 great circles
+    kept, refusal = sharpen_line_free(near, paired, full)
+    assert kept is near and refusal is full
+    result = engine.estimate_upright(image, UprightOptions())
+    assert result.refinement.weak and sphere.angular_error_deg(result.vector, v) < 0.5
+    # weighed as a line-free answer: a tilted one is not acted on under ``upright``
+    assert result.abstained and "CNN" in result.abstain_reason
+    anything = engine.estimate_upright(image, UprightOptions(orientation="any"))
+    assert anything.refinement.weak and not anything.abstained

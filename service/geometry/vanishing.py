@@ -155,7 +155,9 @@ class Refinement:
     ``lines``: the distinct great circles among the inliers (occupied ``LINE_BIN_DEG`` bins of
     their azimuth about the vertical, modulo 180 degrees), so that one long line split into
     many segments (a floor-tile seam through the nadir, say) counts once;
-    ``manhattan_deg``: the Manhattan support of the candidate (``manhattan_axes``; 0 if none).
+    ``manhattan_deg``: the Manhattan support of the candidate (``manhattan_axes``; 0 if none);
+    ``weak``: found by the relaxed search of a line-free answer (``pipeline.upright``), which
+    sharpens that answer but is weighed as one.
     """
 
     vector: np.ndarray
@@ -169,16 +171,7 @@ class Refinement:
     support_share: float = 0.0
     lines: int = 0
     manhattan_deg: float = 0.0
-
-
-def refinement_fields(refinement: Refinement | None) -> dict[str, bool | int | str | None]:
-    """``refined``, ``inliers`` and ``refine_reason`` as the API and the CLI report them
-    (no refinement, because it was off or the caller gave the vector: False, 0, None)."""
-    return {
-        "refined": bool(refinement and refinement.refined),
-        "inliers": refinement.inliers if refinement else 0,
-        "refine_reason": refinement.reason if refinement else None,
-    }
+    weak: bool = False
 
 
 # --------------------------------------------------------------------------------------------
@@ -653,7 +646,6 @@ __all__ = [
     "manhattan_axes",
     "manhattan_yaw",
     "refine_upright",
-    "refinement_fields",
     "room_axes",
     "view_rotations",
 ]

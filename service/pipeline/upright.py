@@ -17,7 +17,11 @@ the frame, and a model trained for exactly that decision picks its axis and sign
 2. A vertical or frame found: AxisUp decides among its signed axes (``choose_axis``); an axis
    other than the vertical found is polished by the lines around it.
 3. No lines: the CNN's horizon views answer, and AxisUp checks their sign; where it sees the
-   answer on its side, the horizon views start again from the axis it picks.
+   answer on its side, the horizon views start again from the axis it picks. A weak vertical
+   within ``WEAK_GATE_DEG`` of that answer (the poles, trunks and edges of a scene with no room
+   frame: ``WEAK_VERTICAL``'s relaxed thresholds) sharpens it; the answer is still weighed as
+   a line-free one (its posterior, abstention and confidence), since such a vertical may be
+   a slanted structure's.
 
 ``flipped_suspect`` is set where AxisUp's choice has probability under ``SURE_PROBABILITY`` or
 the CNN's views disagree about up and down.
@@ -61,6 +65,17 @@ SURE_PROBABILITY = 0.9  # AxisUp's choice below this probability is flagged (fli
 AXIS_VIEWS = AxisViews(8, 1, 0.98)  # one view, all 8 unless it is sure (bench.tune_axis)
 # the line detection's ten views in two parts of about equal cost, one per helper thread
 LINE_VIEW_PARTS = (slice(0, 4), slice(4, 10))
+# a line-free answer's weak vertical: ``refine_upright``'s thresholds relaxed, searched close
+# to the answer (chosen on the training split's two folds: docs/results.md, line-free answers)
+WEAK_GATE_DEG = 20.0
+WEAK_VERTICAL = {
+    "min_inliers": 8,
+    "min_inlier_length_deg": 30.0,
+    "min_sectors": 2,
+    "min_lines": 5,
+    "min_support_share": 0.25,
+    "min_converging_lines": 12,
+}
 
 
 @dataclass(frozen=True)
@@ -160,6 +175,25 @@ def find_vertical(v0: np.ndarray, segments: LineSegments) -> tuple[Refinement, b
     return candidate, False
 
 
+def sharpen_line_free(
+    vector: np.ndarray, segments: LineSegments, fallback: Refinement
+) -> tuple[np.ndarray, Refinement]:
+    """A line-free answer ``vector`` moved to the weak vertical near it (``WEAK_VERTICAL``
+    within ``WEAK_GATE_DEG``), with that search's ``Refinement`` (``weak`` True); or as it
+    is, with ``fallback`` (the full search's refusal), where there is none."""
+    weak = refine_upright(
+        None, vector, max_deviation_deg=WEAK_GATE_DEG, segments=segments, **WEAK_VERTICAL
+    )
+    if not weak.refined:
+        return vector, fallback
+    reason = (
+        f"no room frame or clear vertical; a weak vertical ({weak.inliers} segments on "
+        f"{weak.lines} lines) {weak.correction_deg:.1f} degrees from the CNN's answer "
+        "sharpens it, weighed as a line-free answer"
+    )
+    return weak.vector, replace(weak, reason=reason, weak=True)
+
+
 def refine_estimate(
     v0: np.ndarray,
     segments: LineSegments,
@@ -226,8 +260,9 @@ def estimate_upright(
 
     The lines search around the CNN's single view, and again around its exact views (with
     ``augment``) where they find nothing there. Where neither finds a vertical, the horizon
-    views answer and AxisUp checks them. The line segments do not depend on the CNN's
-    answer: with a ``pool`` (two threads) they are detected on its threads
+    views answer, AxisUp checks them and a weak vertical near them sharpens them
+    (``sharpen_line_free``). The line segments do not depend on the CNN's answer: with a
+    ``pool`` (two threads) they are detected on its threads
     (``LINE_VIEW_PARTS``) while the CNN runs, and the CNN's and AxisUp's batches of views run
     in two halves at once, the second on one of them.
     ``model_input``: ``image`` at the model's input size, if the caller has it already (AxisUp
@@ -329,6 +364,7 @@ def estimate_upright(
         answer = model.estimate(model_input, first=up, pool=pool)
         upright_ms += answer.inference_ms
         vector = answer.vector
+    vector, refinement = sharpen_line_free(vector, segments, refinement)
     posterior = orientation.line_free_posterior(decision.probability, vector)
     raw = None if answer.confidence is None else answer.confidence * posterior
     confidence = calibrated(calibration, "line_free", raw, orientation.name)
