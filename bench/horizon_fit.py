@@ -81,8 +81,7 @@ def main() -> None:
     parser.add_argument("--images", nargs="+", required=True, help="real panorama folders")
     args = parser.parse_args()
     engine = Engine.load(with_depth=False)
-    train, _ = datasets.split_real(datasets.real_panoramas(*args.images))
-    for fold, panoramas in zip(("fit", "selection"), datasets.selection_fold(train), strict=True):
+    for fold, panoramas in datasets.training_folds(*args.images).items():
         outdoor = [p for p in panoramas if p.kind == "outdoor"]
         tilts = poses.handheld_poses(len(outdoor), 2, 5)
         rows = []  # (CNN error, fit error or None, inlier share)

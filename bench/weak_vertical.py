@@ -16,6 +16,7 @@ after) and good.
 from __future__ import annotations
 
 import argparse
+import itertools
 
 import numpy as np
 
@@ -71,36 +72,35 @@ def line_free_views(engine: Engine, panoramas: list, protocol: str) -> list:
     return out
 
 
+def report(views: list) -> None:
+    """The CNN's shares under 5 and 12 degrees, then each candidate's: how many answers it
+    moves, the shares after, and how many it makes bad and good."""
+    before = np.array([sphere.angular_error_deg(cnn, t) for t, cnn, _ in views])
+    print(
+        f"{len(views)} line-free answers, the CNN's {np.mean(before < 5):.1%} under 5 deg, "
+        f"{np.mean(before < 12):.1%} under 12"
+    )
+    for name, (thresholds, gate) in CANDIDATES.items():
+        after, moved = before.copy(), 0
+        for i, (truth, cnn, segments) in enumerate(views):
+            weak = refine_upright(None, cnn, gate, segments=segments, **thresholds)
+            if weak.refined:
+                after[i], moved = sphere.angular_error_deg(weak.vector, truth), moved + 1
+        bad, good = np.sum((before < 5) & (after >= 5)), np.sum((before >= 5) & (after < 5))
+        print(
+            f"  {name}: moves {moved}; {np.mean(after < 5):.1%} under 5 deg, "
+            f"{np.mean(after < 12):.1%} under 12; made bad {bad}, made good {good}"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--images", nargs="+", required=True, help="real panorama folders")
-    args = parser.parse_args()
+    folds = datasets.training_folds(*parser.parse_args().images)
     engine = Engine.load(with_depth=False)
-    train, _ = datasets.split_real(datasets.real_panoramas(*args.images))
-    for fold, panoramas in zip(("fit", "selection"), datasets.selection_fold(train), strict=True):
-        for protocol in ("level and handheld", "sphere"):
-            views = line_free_views(engine, panoramas, protocol)
-            before = np.array([sphere.angular_error_deg(cnn, t) for t, cnn, _ in views])
-            print(
-                f"{fold} fold, {protocol}: {len(views)} line-free answers, the CNN's "
-                f"{np.mean(before < 5):.1%} under 5 deg, {np.mean(before < 12):.1%} under 12"
-            )
-            for name, (thresholds, gate) in CANDIDATES.items():
-                after = before.copy()
-                moved = 0
-                for i, (truth, cnn, segments) in enumerate(views):
-                    weak = refine_upright(
-                        None, cnn, max_deviation_deg=gate, segments=segments, **thresholds
-                    )
-                    if weak.refined:
-                        moved += 1
-                        after[i] = sphere.angular_error_deg(weak.vector, truth)
-                print(
-                    f"  {name}: moves {moved}; {np.mean(after < 5):.1%} under 5 deg, "
-                    f"{np.mean(after < 12):.1%} under 12; made bad "
-                    f"{np.sum((before < 5) & (after >= 5))}, made good "
-                    f"{np.sum((before >= 5) & (after < 5))}"
-                )
+    for fold, protocol in itertools.product(folds, ("level and handheld", "sphere")):
+        print(f"{fold} fold, {protocol}: ", end="")
+        report(line_free_views(engine, folds[fold], protocol))
     engine.close()
 
 

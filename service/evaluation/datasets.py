@@ -101,3 +101,10 @@ def selection_fold(
     validation split (``SELECTION_MODULUS``)."""
     select = [p for p in train if group_hash(p.group) % SELECTION_MODULUS == 1]
     return [p for p in train if p not in select], select
+
+
+def training_folds(*folders: str | Path) -> dict[str, list[RealPanorama]]:
+    """The training split of the real panoramas in ``folders``, by fold: ``fit`` and
+    ``selection`` (``selection_fold``); the validation split is not returned."""
+    train, _ = split_real(real_panoramas(*folders))
+    return dict(zip(("fit", "selection"), selection_fold(train), strict=True))
