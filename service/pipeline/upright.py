@@ -364,7 +364,9 @@ def estimate_upright(
         answer = model.estimate(model_input, first=up, pool=pool)
         upright_ms += answer.inference_ms
         vector = answer.vector
+    start = time.perf_counter()
     vector, refinement = sharpen_line_free(vector, segments, refinement)
+    refine_ms += (time.perf_counter() - start) * 1000.0
     posterior = orientation.line_free_posterior(decision.probability, vector)
     raw = None if answer.confidence is None else answer.confidence * posterior
     confidence = calibrated(calibration, "line_free", raw, orientation.name)
