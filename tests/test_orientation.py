@@ -14,7 +14,7 @@ import pytest
 from service.evaluation import conditions, poses
 from service.evaluation.datasets import real_panoramas
 from service.geometry import sphere
-from service.geometry.vanishing import detect_segments, refine_upright
+from service.geometry.vanishing import detect_segments, horizon_lines, refine_upright
 from service.inference.axis import AXES
 from service.pipeline.engine import Engine, PipelineOptions, UprightOptions
 from service.pipeline.orientation import (
@@ -24,7 +24,7 @@ from service.pipeline.orientation import (
     OrientationPrior,
     orientation_prior,
 )
-from service.pipeline.upright import WEAK_GATE_DEG, sharpen_line_free
+from service.pipeline.upright import SHARPENING, sharpen_line_free
 from service.synthetic import generate
 from tests.conftest import MODELS, ROOT
 
@@ -151,13 +151,16 @@ def test_a_tilted_room_is_still_aligned_under_the_upright_prior(engine):
     assert "rotated" in result.applied_reason
 
 
-def sky_and_ground(height: int = 256) -> np.ndarray:
-    """A line-free outdoor panorama: a sky brightening upwards over a textured dark ground."""
+def sky_and_ground(height: int = 256, blend_deg: float = 0.0) -> np.ndarray:
+    """A line-free outdoor panorama: a sky brightening upwards over a textured dark ground,
+    meeting at the horizon in an edge (``blend_deg`` 0: horizon lines, a sea's) or blended
+    over ``blend_deg`` degrees of latitude (no segment at all)."""
     lat = np.linspace(90, -90, height)[:, None, None]
     sky = np.clip(150 + 0.9 * lat, 0, 255) * np.array([0.8, 0.9, 1.0])
     noise = cv2.GaussianBlur(np.random.default_rng(5).normal(0, 1, (height, 2 * height)), (0, 0), 3)
     ground = (60 + 20 * noise[..., None]) * np.array([0.6, 0.55, 0.4])
-    image = np.where(lat > 0, sky, ground) * np.ones((height, 2 * height, 3))
+    share = lat > 0 if blend_deg == 0 else np.clip(lat / blend_deg + 0.5, 0.0, 1.0)
+    image = (share * sky + (1 - share) * ground) * np.ones((height, 2 * height, 3))
     return np.clip(cv2.GaussianBlur(image.astype(np.float32), (0, 0), 2), 0, 255).astype(np.uint8)
 
 
@@ -165,7 +168,7 @@ def test_a_line_free_tilted_answer_abstains_and_is_left_as_it_is(engine):
     """No lines: the CNN's vector alone is not enough to rotate a panorama under ``upright``
     (the answer abstains, says why, and is flagged); ``any`` acts on it; level, the answer
     is near level and nothing is left to decide."""
-    image = poses.tilt(sky_and_ground(), sphere.pitch_roll_to_vector(0.0, 22.0))
+    image = poses.tilt(sky_and_ground(blend_deg=12.0), sphere.pitch_roll_to_vector(0.0, 22.0))
     upright = engine.estimate_upright(image, UprightOptions())
     assert not (upright.refinement and upright.refinement.refined)
     assert sphere.tilt_deg(upright.vector) > 14.0
@@ -184,10 +187,11 @@ def test_a_line_free_tilted_answer_abstains_and_is_left_as_it_is(engine):
 
 
 def poles(count: int, height: int = 256) -> np.ndarray:
-    """``sky_and_ground`` with ``count`` thin dark vertical poles evenly spaced around, from 15
-    degrees below to 35 above the horizon: a true vertical, on too few distinct great circles
-    for the full search (an even count pairs them up, opposite poles on one circle)."""
-    image = sky_and_ground(height).astype(np.float64)
+    """``sky_and_ground`` (blended: no horizon lines) with ``count`` thin dark vertical poles
+    evenly spaced around, from 15 degrees below to 35 above the horizon: a true vertical, on
+    too few distinct great circles for the full search (an even count pairs them up, opposite
+    poles on one circle)."""
+    image = sky_and_ground(height, blend_deg=12.0).astype(np.float64)
     d = sphere.equirect_directions(height, 2 * height)
     lat = np.degrees(sphere.latitudes(height))[:, None]
     for lon in np.linspace(0.0, 2.0 * math.pi, count, endpoint=False) + 0.3:
@@ -216,7 +220,7 @@ def test_a_few_poles_sharpen_a_line_free_answer_which_is_still_weighed_as_one(en
     vector, found = sharpen_line_free(near, segments, full)
     assert found.weak and found.refined and "weak vertical" in found.reason
     assert sphere.angular_error_deg(vector, v) < 0.5
-    far = turned(v, WEAK_GATE_DEG + 4.0)  # the poles' vertical lies beyond the gate: kept
+    far = turned(v, SHARPENING.gate_deg + 4.0)  # the poles' vertical lies beyond the gate: kept
     kept, refusal = sharpen_line_free(far, segments, full)
     assert kept is far and refusal is full
     paired = detect_segments(poses.tilt(poles(4, 512), v))  # 4 poles: 2 great circles
@@ -228,3 +232,22 @@ def test_a_few_poles_sharpen_a_line_free_answer_which_is_still_weighed_as_one(en
     assert result.abstained and "CNN" in result.abstain_reason
     anything = engine.estimate_upright(image, UprightOptions(orientation="any"))
     assert anything.refinement.weak and not anything.abstained
+
+
+@pytest.mark.parametrize("pitch_roll", [(8.0, -6.0), (0.0, 22.0)])
+def test_the_horizon_lines_of_a_sea_sharpen_a_line_free_answer(engine, pitch_roll):
+    """A sky over a sea, its horizon an edge all around: no vertical, but one great circle of
+    segments whose normal is up. Sharpened, still weighed as a line-free answer."""
+    v = sphere.pitch_roll_to_vector(*pitch_roll)
+    image = poses.tilt(sky_and_ground(512), v)
+    segments = detect_segments(image)
+    found = horizon_lines(segments, turned(v, 6.0))
+    assert found is not None and found.sectors >= SHARPENING.horizon_min_sectors
+    assert sphere.angular_error_deg(found.vector, v) < 0.5
+    assert horizon_lines(segments, turned(v, 25.0)) is None  # beyond the gate: nothing
+    result = engine.estimate_upright(image, UprightOptions())
+    assert result.refinement.weak and "horizon" in result.refinement.reason
+    assert sphere.angular_error_deg(result.vector, v) < 0.5
+    assert result.abstained == (sphere.tilt_deg(v) >= 5.0)  # as a line-free answer
+    blended = engine.estimate_upright(poses.tilt(sky_and_ground(512, 12.0), v), UprightOptions())
+    assert not blended.refinement.refined  # no edge, no horizon lines: the CNN's answer

@@ -505,13 +505,16 @@ def test_a_refinement_onto_a_horizontal_axis_is_shown_to_axisup():
 
 def test_the_lines_refine_the_single_view_and_line_free_scenes_get_the_horizon_views():
     model, axis = shipped_vectorup(), shipped_axisup()
-    bare = tilted(bare_outdoor(5), TILTS[2])  # ground and sky: nothing to refine
+    bare = tilted(bare_outdoor(5), TILTS[2])  # ground and sky: no vertical to refine
     small = model.model_input(bare)
     result = estimate_upright(bare, model, axis)
-    assert not result.refinement.refined and result.axis is not None
+    # only the far edge of the ground, on the horizon, sharpens the horizon views' answer
+    assert result.refinement.weak and "horizon" in result.refinement.reason
+    assert result.axis is not None
     horizon = model.estimate(small).vector
     if result.axis.axis == UP_AXIS:  # AxisUp agrees with the horizon views: they answer
-        np.testing.assert_allclose(result.vector, horizon, atol=1e-9)
+        np.testing.assert_allclose(result.estimate.vector, horizon, atol=1e-9)
+    assert sphere.angular_error_deg(result.vector, TILTS[2]) < 1.5
     exact = model.estimate(small, exact_views=True).vector
     assert sphere.angular_error_deg(exact, horizon) > 0.5  # the two view sets do differ
     room = tilted_room(0)

@@ -156,8 +156,8 @@ class Refinement:
     their azimuth about the vertical, modulo 180 degrees), so that one long line split into
     many segments (a floor-tile seam through the nadir, say) counts once;
     ``manhattan_deg``: the Manhattan support of the candidate (``manhattan_axes``; 0 if none);
-    ``weak``: found by the relaxed search of a line-free answer (``pipeline.upright``), which
-    sharpens that answer but is weighed as one.
+    ``weak``: found by the relaxed search of a line-free answer, or by its horizon lines
+    (``pipeline.upright.sharpen_line_free``), which sharpen that answer but weigh it as one.
     """
 
     vector: np.ndarray
@@ -553,6 +553,59 @@ def refine_upright(
 
 
 # --------------------------------------------------------------------------------------------
+# Horizon lines
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class HorizonLines:
+    """Segments on one great circle near the horizon of an up vector: a sea or plain's far
+    horizon, or edges at the camera's height. ``vector``: the circle's unit normal (the up
+    vector it gives), signed like the prior; ``length_deg``: the inliers' total angular
+    length; ``sectors``: the 8 azimuth sectors about ``vector`` they occupy; ``segments``:
+    how many."""
+
+    vector: np.ndarray
+    length_deg: float
+    sectors: int
+    segments: int
+
+
+def horizon_lines(
+    segments: LineSegments,
+    v0: np.ndarray,
+    gate_deg: float = 15.0,
+    inlier_deg: float = 1.0,
+) -> HorizonLines | None:
+    """The great circle near the horizon of ``v0`` that the most segment length lies on:
+    among the segments whose normals are within ``gate_deg`` of ``v0`` (up to sign), the
+    normal of one of the ``_CANDIDATE_SEGMENTS`` longest that most length lies within
+    ``inlier_deg`` of, refined three times to its inliers' length-weighted mean normal.
+    None with fewer than two segments in the gate."""
+    v0 = sphere.as_unit_vector(v0)
+    normals = segments.normals * np.sign(segments.normals @ v0)[:, None]
+    keep = normals @ v0 > math.cos(math.radians(gate_deg))
+    if np.count_nonzero(keep) < 2:
+        return None
+    normals, weights, mids = normals[keep], segments.lengths[keep], segments.midpoints[keep]
+    tolerance = math.cos(math.radians(inlier_deg))
+    best, inliers = -1.0, None
+    for i in np.argsort(-weights)[:_CANDIDATE_SEGMENTS]:
+        near = normals @ normals[i] > tolerance
+        if weights[near].sum() > best:
+            best, inliers = float(weights[near].sum()), near
+    for _ in range(3):
+        vector = sphere.as_unit_vector((normals[inliers] * weights[inliers, None]).sum(axis=0))
+        near = normals @ vector > tolerance
+        if not near.any():
+            break
+        inliers = near
+    sectors = int(np.count_nonzero(azimuth_sectors(mids[inliers], vector, weights[inliers]) > 0))
+    length = math.degrees(float(weights[inliers].sum()))
+    return HorizonLines(vector, length, sectors, int(np.count_nonzero(inliers)))
+
+
+# --------------------------------------------------------------------------------------------
 # Manhattan yaw
 # --------------------------------------------------------------------------------------------
 
@@ -634,12 +687,14 @@ def manhattan_yaw(
 
 
 __all__ = [
+    "HorizonLines",
     "LineImage",
     "LineSegments",
     "Refinement",
     "azimuth_sectors",
     "detect_segments",
     "distinct_lines",
+    "horizon_lines",
     "level_percentiles",
     "line_confidence",
     "line_image",

@@ -18,10 +18,12 @@ the frame, and a model trained for exactly that decision picks its axis and sign
    other than the vertical found is polished by the lines around it.
 3. No lines: the CNN's horizon views answer, and AxisUp checks their sign; where it sees the
    answer on its side, the horizon views start again from the axis it picks. A weak vertical
-   within ``WEAK_GATE_DEG`` of that answer (the poles, trunks and edges of a scene with no room
-   frame: ``WEAK_VERTICAL``'s relaxed thresholds) sharpens it; the answer is still weighed as
-   a line-free one (its posterior, abstention and confidence), since such a vertical may be
-   a slanted structure's.
+   near that answer (the poles, trunks and edges of a scene with no room frame, found with
+   relaxed thresholds) sharpens it, or failing that, segments on one great circle all around
+   its horizon (a sea's or plain's far horizon: ``horizon_lines``); ``LineFreeSharpening``
+   says how. The answer is still weighed as a line-free one (its
+   posterior, abstention and confidence), since such a vertical may be a slanted
+   structure's and such a circle an edge above or below the camera.
 
 ``flipped_suspect`` is set where AxisUp's choice has probability under ``SURE_PROBABILITY`` or
 the CNN's views disagree about up and down.
@@ -42,6 +44,7 @@ from service.geometry.vanishing import (
     LineSegments,
     Refinement,
     detect_segments,
+    horizon_lines,
     line_image,
     refine_upright,
     room_axes,
@@ -65,9 +68,7 @@ SURE_PROBABILITY = 0.9  # AxisUp's choice below this probability is flagged (fli
 AXIS_VIEWS = AxisViews(8, 1, 0.98)  # one view, all 8 unless it is sure (bench.tune_axis)
 # the line detection's ten views in two parts of about equal cost, one per helper thread
 LINE_VIEW_PARTS = (slice(0, 4), slice(4, 10))
-# a line-free answer's weak vertical: ``refine_upright``'s thresholds relaxed, searched close
-# to the answer (chosen on the training split's two folds: docs/results.md, line-free answers)
-WEAK_GATE_DEG = 20.0
+# a line-free answer's weak vertical: ``refine_upright``'s thresholds relaxed
 WEAK_VERTICAL = {
     "min_inliers": 8,
     "min_inlier_length_deg": 30.0,
@@ -76,6 +77,24 @@ WEAK_VERTICAL = {
     "min_support_share": 0.25,
     "min_converging_lines": 12,
 }
+
+
+@dataclass(frozen=True)
+class LineFreeSharpening:
+    """How ``sharpen_line_free`` looks for a line-free answer's weak vertical (``thresholds``
+    of ``refine_upright`` within ``gate_deg``) and its horizon lines (``horizon_lines``
+    within ``horizon_gate_deg``, None for none, accepted with at least
+    ``horizon_min_length_deg`` over ``horizon_min_sectors`` of 8 sectors). The defaults were
+    chosen on the training split's two folds (``bench.sharpen_line_free``, docs/results.md)."""
+
+    thresholds: dict[str, float] = field(default_factory=lambda: dict(WEAK_VERTICAL))
+    gate_deg: float = 20.0
+    horizon_gate_deg: float | None = 15.0
+    horizon_min_length_deg: float = 40.0
+    horizon_min_sectors: int = 5
+
+
+SHARPENING = LineFreeSharpening()
 
 
 @dataclass(frozen=True)
@@ -176,22 +195,53 @@ def find_vertical(v0: np.ndarray, segments: LineSegments) -> tuple[Refinement, b
 
 
 def sharpen_line_free(
-    vector: np.ndarray, segments: LineSegments, fallback: Refinement
+    vector: np.ndarray,
+    segments: LineSegments,
+    fallback: Refinement,
+    how: LineFreeSharpening = SHARPENING,
 ) -> tuple[np.ndarray, Refinement]:
-    """A line-free answer ``vector`` moved to the weak vertical near it (``WEAK_VERTICAL``
-    within ``WEAK_GATE_DEG``), with that search's ``Refinement`` (``weak`` True); or as it
-    is, with ``fallback`` (the full search's refusal), where there is none."""
+    """A line-free answer ``vector`` moved to the weak vertical near it, or else to the
+    normal of the horizon lines around it (``how``), with a ``Refinement`` that says which
+    (``weak`` True); or as it is, with ``fallback`` (the full search's refusal), where
+    neither is found."""
     weak = refine_upright(
-        None, vector, max_deviation_deg=WEAK_GATE_DEG, segments=segments, **WEAK_VERTICAL
+        None, vector, max_deviation_deg=how.gate_deg, segments=segments, **how.thresholds
     )
-    if not weak.refined:
+    if weak.refined:
+        reason = (
+            f"no room frame or clear vertical; a weak vertical ({weak.inliers} segments on "
+            f"{weak.lines} lines) {weak.correction_deg:.1f} degrees from the CNN's answer "
+            "sharpens it, weighed as a line-free answer"
+        )
+        return weak.vector, replace(weak, reason=reason, weak=True)
+    if how.horizon_gate_deg is None:
         return vector, fallback
+    horizon = horizon_lines(segments, vector, how.horizon_gate_deg)
+    if (
+        horizon is None
+        or horizon.length_deg < how.horizon_min_length_deg
+        or horizon.sectors < how.horizon_min_sectors
+    ):
+        return vector, fallback
+    correction = float(sphere.angular_error_deg(horizon.vector, vector))
     reason = (
-        f"no room frame or clear vertical; a weak vertical ({weak.inliers} segments on "
-        f"{weak.lines} lines) {weak.correction_deg:.1f} degrees from the CNN's answer "
-        "sharpens it, weighed as a line-free answer"
+        f"no vertical; {horizon.segments} segments on one great circle around the horizon "
+        f"({horizon.length_deg:.0f} degrees over {horizon.sectors} of 8 sectors), "
+        f"{correction:.1f} degrees from the CNN's answer, give its normal, weighed as a "
+        "line-free answer"
     )
-    return weak.vector, replace(weak, reason=reason, weak=True)
+    found = Refinement(
+        horizon.vector,
+        True,
+        horizon.segments,
+        horizon.sectors,
+        math.nan,
+        reason,
+        0.0,
+        correction,
+        weak=True,
+    )
+    return horizon.vector, found
 
 
 def refine_estimate(
@@ -260,7 +310,7 @@ def estimate_upright(
 
     The lines search around the CNN's single view, and again around its exact views (with
     ``augment``) where they find nothing there. Where neither finds a vertical, the horizon
-    views answer, AxisUp checks them and a weak vertical near them sharpens them
+    views answer, AxisUp checks them and a weak vertical or horizon lines near them sharpen them
     (``sharpen_line_free``). The line segments do not depend on the CNN's answer: with a
     ``pool`` (two threads) they are detected on its threads
     (``LINE_VIEW_PARTS``) while the CNN runs, and the CNN's and AxisUp's batches of views run
