@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import math
 from dataclasses import replace
 
 import numpy as np
 
 from service.evaluation import datasets, poses
 from service.geometry import sphere
-from service.geometry.vanishing import MIN_CONVERGING_LINES, Refinement, detect_segments, line_image
+from service.geometry.vanishing import MIN_CONVERGING_LINES, detect_segments, line_image
 from service.io import pixels
 from service.pipeline.engine import Engine, UprightOptions
 from service.pipeline.upright import SHARPENING, sharpen_line_free
@@ -57,7 +56,6 @@ CANDIDATES |= {
     ),
     "then horizon lines, 90 deg long": replace(SHIPPED, horizon_min_length_deg=90.0),
 }
-NOTHING = Refinement(sphere.UP, False, 0, 0, math.nan, "", 0.0)
 
 
 def line_free_views(engine: Engine, panoramas: list, protocol: str) -> list:
@@ -95,9 +93,9 @@ def report(views: list) -> None:
     for name, candidate in CANDIDATES.items():
         after, moved = before.copy(), 0
         for i, (truth, cnn, segments) in enumerate(views):
-            vector, found = sharpen_line_free(cnn, segments, NOTHING, candidate)
-            if found.weak:
-                after[i], moved = sphere.angular_error_deg(vector, truth), moved + 1
+            found = sharpen_line_free(cnn, segments, candidate)
+            if found is not None:
+                after[i], moved = sphere.angular_error_deg(found.vector, truth), moved + 1
         bad, good = np.sum((before < 5) & (after >= 5)), np.sum((before >= 5) & (after < 5))
         print(
             f"  {name}: moves {moved}; {np.mean(after < 5):.1%} under 5 deg, "

@@ -217,15 +217,13 @@ def test_a_few_poles_sharpen_a_line_free_answer_which_is_still_weighed_as_one(en
     near = turned(v, 6.0)
     full = refine_upright(None, near, segments=segments)
     assert not full.refined  # too few distinct lines for the full search
-    vector, found = sharpen_line_free(near, segments, full)
+    found = sharpen_line_free(near, segments)
     assert found.weak and found.refined and "weak vertical" in found.reason
-    assert sphere.angular_error_deg(vector, v) < 0.5
+    assert sphere.angular_error_deg(found.vector, v) < 0.5
     far = turned(v, SHARPENING.gate_deg + 4.0)  # the poles' vertical lies beyond the gate: kept
-    kept, refusal = sharpen_line_free(far, segments, full)
-    assert kept is far and refusal is full
+    assert sharpen_line_free(far, segments) is None
     paired = detect_segments(poses.tilt(poles(4, 512), v))  # 4 poles: 2 great circles
-    kept, refusal = sharpen_line_free(near, paired, full)
-    assert kept is near and refusal is full
+    assert sharpen_line_free(near, paired) is None
     result = engine.estimate_upright(image, UprightOptions())
     assert result.refinement.weak and sphere.angular_error_deg(result.vector, v) < 0.5
     # weighed as a line-free answer: a tilted one is not acted on under ``upright``

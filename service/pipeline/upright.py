@@ -21,9 +21,9 @@ the frame, and a model trained for exactly that decision picks its axis and sign
    near that answer (the poles, trunks and edges of a scene with no room frame, found with
    relaxed thresholds) sharpens it, or failing that, segments on one great circle all around
    its horizon (a sea's or plain's far horizon: ``horizon_lines``); ``LineFreeSharpening``
-   says how. The answer is still weighed as a line-free one (its
-   posterior, abstention and confidence), since such a vertical may be a slanted
-   structure's and such a circle an edge above or below the camera.
+   says how. The answer is still weighed as a line-free one (its posterior, abstention and
+   confidence), since such a vertical may be a slanted structure's and such a circle an edge
+   above or below the camera.
 
 ``flipped_suspect`` is set where AxisUp's choice has probability under ``SURE_PROBABILITY`` or
 the CNN's views disagree about up and down.
@@ -68,26 +68,26 @@ SURE_PROBABILITY = 0.9  # AxisUp's choice below this probability is flagged (fli
 AXIS_VIEWS = AxisViews(8, 1, 0.98)  # one view, all 8 unless it is sure (bench.tune_axis)
 # the line detection's ten views in two parts of about equal cost, one per helper thread
 LINE_VIEW_PARTS = (slice(0, 4), slice(4, 10))
-# a line-free answer's weak vertical: ``refine_upright``'s thresholds relaxed
-WEAK_VERTICAL = {
-    "min_inliers": 8,
-    "min_inlier_length_deg": 30.0,
-    "min_sectors": 2,
-    "min_lines": 5,
-    "min_support_share": 0.25,
-    "min_converging_lines": 12,
-}
 
 
 @dataclass(frozen=True)
 class LineFreeSharpening:
     """How ``sharpen_line_free`` looks for a line-free answer's weak vertical (``thresholds``
-    of ``refine_upright`` within ``gate_deg``) and its horizon lines (``horizon_lines``
-    within ``horizon_gate_deg``, None for none, accepted with at least
+    of ``refine_upright``, relaxed, within ``gate_deg``) and its horizon lines
+    (``horizon_lines`` within ``horizon_gate_deg``, None for none, accepted with at least
     ``horizon_min_length_deg`` over ``horizon_min_sectors`` of 8 sectors). The defaults were
     chosen on the training split's two folds (``bench.sharpen_line_free``, docs/results.md)."""
 
-    thresholds: dict[str, float] = field(default_factory=lambda: dict(WEAK_VERTICAL))
+    thresholds: dict[str, float] = field(
+        default_factory=lambda: {
+            "min_inliers": 8,
+            "min_inlier_length_deg": 30.0,
+            "min_sectors": 2,
+            "min_lines": 5,
+            "min_support_share": 0.25,
+            "min_converging_lines": 12,
+        }
+    )
     gate_deg: float = 20.0
     horizon_gate_deg: float | None = 15.0
     horizon_min_length_deg: float = 40.0
@@ -195,15 +195,11 @@ def find_vertical(v0: np.ndarray, segments: LineSegments) -> tuple[Refinement, b
 
 
 def sharpen_line_free(
-    vector: np.ndarray,
-    segments: LineSegments,
-    fallback: Refinement,
-    how: LineFreeSharpening = SHARPENING,
-) -> tuple[np.ndarray, Refinement]:
-    """A line-free answer ``vector`` moved to the weak vertical near it, or else to the
-    normal of the horizon lines around it (``how``), with a ``Refinement`` that says which
-    (``weak`` True); or as it is, with ``fallback`` (the full search's refusal), where
-    neither is found."""
+    vector: np.ndarray, segments: LineSegments, how: LineFreeSharpening = SHARPENING
+) -> Refinement | None:
+    """The weak vertical near a line-free answer ``vector``, or else the normal of the
+    horizon lines around it (``how``), as a ``Refinement`` (``weak`` True) whose reason says
+    which; None where neither is found."""
     weak = refine_upright(
         None, vector, max_deviation_deg=how.gate_deg, segments=segments, **how.thresholds
     )
@@ -213,16 +209,16 @@ def sharpen_line_free(
             f"{weak.lines} lines) {weak.correction_deg:.1f} degrees from the CNN's answer "
             "sharpens it, weighed as a line-free answer"
         )
-        return weak.vector, replace(weak, reason=reason, weak=True)
+        return replace(weak, reason=reason, weak=True)
     if how.horizon_gate_deg is None:
-        return vector, fallback
+        return None
     horizon = horizon_lines(segments, vector, how.horizon_gate_deg)
     if (
         horizon is None
         or horizon.length_deg < how.horizon_min_length_deg
         or horizon.sectors < how.horizon_min_sectors
     ):
-        return vector, fallback
+        return None
     correction = float(sphere.angular_error_deg(horizon.vector, vector))
     reason = (
         f"no vertical; {horizon.segments} segments on one great circle around the horizon "
@@ -230,18 +226,17 @@ def sharpen_line_free(
         f"{correction:.1f} degrees from the CNN's answer, give its normal, weighed as a "
         "line-free answer"
     )
-    found = Refinement(
-        horizon.vector,
-        True,
-        horizon.segments,
-        horizon.sectors,
-        math.nan,
-        reason,
-        0.0,
-        correction,
+    return Refinement(
+        vector=horizon.vector,
+        refined=True,
+        inliers=horizon.segments,
+        azimuth_coverage=horizon.sectors,
+        residual_deg=math.nan,
+        reason=reason,
+        confidence=0.0,
+        correction_deg=correction,
         weak=True,
     )
-    return horizon.vector, found
 
 
 def refine_estimate(
@@ -415,7 +410,9 @@ def estimate_upright(
         upright_ms += answer.inference_ms
         vector = answer.vector
     start = time.perf_counter()
-    vector, refinement = sharpen_line_free(vector, segments, refinement)
+    sharpened = sharpen_line_free(vector, segments)
+    if sharpened is not None:
+        vector, refinement = sharpened.vector, sharpened
     refine_ms += (time.perf_counter() - start) * 1000.0
     posterior = orientation.line_free_posterior(decision.probability, vector)
     raw = None if answer.confidence is None else answer.confidence * posterior
