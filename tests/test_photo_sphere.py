@@ -421,3 +421,26 @@ def test_the_rotate_command_writes_the_pose_it_made(tmp_path):
     tags = exiftool(str(level))
     assert tags["XMP-GPano:PosePitchDegrees"] == 0 and tags["XMP-GPano:PoseRollDegrees"] == 0
     assert tags["IFD0:Make"] == "RICOH"
+
+
+def test_an_exif_block_that_cannot_be_carried_over_is_said_so(server, tmp_path):
+    """A damaged EXIF block (no TIFF byte order) is left out of every aligned output, and
+    each answer says so: the image's header, the pipeline's JSON, the batch's JSON."""
+    url, _ = server
+    payload = b"Exif\x00\x00" + b"XX\x00\x2a\x00\x00\x00\x08"
+    segment = b"\xff\xe1" + (len(payload) + 2).to_bytes(2, "big") + payload
+    plain = codecs.encode_image(generate(3, 128).rgb, ".jpg")
+    damaged = plain[:2] + segment + plain[2:]
+    said = "EXIF could not be carried over"
+    image = post(url, "/upright", damaged, output="image")
+    assert image.status_code == 200 and said in image.headers["X-Upright-Notes"]
+    assert "X-Upright-Notes" not in post(url, "/upright", plain, output="image").headers
+    assert metadata.read_metadata(image.content, "JPEG").exif is None
+    answer = post(url, "/pipeline", damaged).json()
+    assert any(said in note for note in answer["input"]["notes"])
+    inputs, out = tmp_path / "in", tmp_path / "out"
+    inputs.mkdir()
+    (inputs / "damaged.jpg").write_bytes(damaged)
+    assert main(["upright", str(inputs), "--out", str(out), "--aligned"]) == 0
+    notes = json.loads((out / "damaged.json").read_text())["input"]["notes"]
+    assert any(said in note for note in notes)

@@ -88,10 +88,14 @@ class LocalRunner:
         keep_location = self.settings.keep_location
         if args.command == "upright":
             v, result = self.engine.answer_upright(image, options, pose, valid)
-            yield "json", upright_response(decoded, result, decode_ms, v).model_dump()
-            if args.aligned:
+            aligned = None
+            if args.aligned:  # first, so that the JSON notes what it does not carry over
                 aligned, up = self.engine.align_answer(image, v, result)
-                yield "aligned", aligned_file(decoded, aligned, up, "jpeg", keep_location)[0]
+                aligned, notes = aligned_file(decoded, aligned, up, "jpeg", keep_location)
+                decoded.notes.extend(notes)
+            yield "json", upright_response(decoded, result, decode_ms, v).model_dump()
+            if aligned is not None:
+                yield "aligned", aligned
         elif args.command == "depth":
             yield "depth", (self.engine.estimate_depth(image, valid).depth, None)
         else:

@@ -71,16 +71,15 @@ async def upright(
             return Response(body.model_dump_json(), media_type="application/json")
         aligned, up = engine.align_answer(decoded.image, v, result)
         keep_location = resources.settings.keep_location
-        content, _ = aligned_file(decoded, aligned, up, image_format, keep_location)
-        return Response(
-            content,
-            media_type=MEDIA_TYPES[image_format],
-            headers={
-                "X-Upright": ",".join(f"{x:.6f}" for x in body.upright),
-                "X-Tilt-Deg": f"{body.tilt_deg:.4f}",
-                "X-Abstained": "true" if body.abstained else "false",
-                "X-Upright-Source": body.source,
-            },
-        )
+        content, notes = aligned_file(decoded, aligned, up, image_format, keep_location)
+        headers = {
+            "X-Upright": ",".join(f"{x:.6f}" for x in body.upright),
+            "X-Tilt-Deg": f"{body.tilt_deg:.4f}",
+            "X-Abstained": "true" if body.abstained else "false",
+            "X-Upright-Source": body.source,
+        }
+        if notes:  # what the image does not carry over, said where no JSON is sent
+            headers["X-Upright-Notes"] = "; ".join(notes)
+        return Response(content, media_type=MEDIA_TYPES[image_format], headers=headers)
 
     return await resources.pool.run(work)
