@@ -56,8 +56,7 @@ def main() -> None:
                 condition = "camera" if k % 2 else "none"
                 image = conditions.captured(view, v, condition, rng)
                 result = engine.estimate_upright(image, UprightOptions(orientation="any"))
-                found = result.refinement
-                if not (found and found.refined) or found.weak:
+                if result.kind != "refined":
                     errors.append(float(sphere.angular_error_deg(result.vector, v)))
     engine.close()
     share, core, tail = rayleigh_mixture(np.array(errors))

@@ -74,8 +74,7 @@ def line_free_views(engine: Engine, panoramas: list, protocol: str) -> list:
             views = [(sphere.UP, poses.level_view(upright, rng)) for _ in range(2)] + views
         for truth, image in views:
             result = engine.estimate_upright(image, options)
-            found = result.refinement
-            if found is not None and found.refined and not found.weak:
+            if result.kind == "refined":
                 continue
             cnn = result.estimate.vector * np.sign(result.estimate.vector @ result.vector)
             out.append((truth, cnn, detect_segments(line_image(image))))

@@ -9,7 +9,7 @@ import pytest
 
 from service.evaluation.datasets import RealPanorama
 from service.geometry import sphere
-from service.inference.calibration import ConfidenceCalibration, isotonic
+from service.inference.calibration import KINDS, ConfidenceCalibration, isotonic
 from service.io import codecs
 from service.synthetic import generate
 from training.upright_data import SelectionSamples
@@ -22,16 +22,28 @@ def test_isotonic_pools_violators_into_their_mean():
     assert np.all(np.diff(values) >= 0)
 
 
+def test_a_few_right_answers_at_the_top_are_pooled_with_those_below_them():
+    """Forty answers right half the time, then three right ones: alone the three would be
+    given 1.0; with at least ten answers behind each value the top one is pooled below 1."""
+    rng = np.random.default_rng(5)
+    scores = np.concatenate([np.linspace(0.0, 0.8, 40), [0.9, 0.95, 0.99]])
+    outcomes = np.concatenate([rng.permutation(np.arange(40) % 2), [1, 1, 1]])
+    _, alone = isotonic(scores, outcomes)
+    knots, values = isotonic(scores, outcomes, min_count=10)
+    assert alone[-1] == 1.0 and values[-1] < 0.9
+    assert np.all(np.diff(values) >= 0) and np.all(np.diff(knots) > 0)
+    assert len(knots) <= scores.size // 10 < len(alone)
+    whole = isotonic(scores, outcomes, min_count=scores.size)
+    np.testing.assert_allclose(whole[1], [outcomes.mean()])
+
+
 def test_a_calibrated_score_is_the_observed_frequency(tmp_path):
     rng = np.random.default_rng(3)
     scores = rng.uniform(0, 1, 20_000)
     truth = scores**2  # the raw score over-states the chance of being right
     outcomes = rng.uniform(0, 1, scores.size) < truth
     knots, values = isotonic(scores, outcomes)
-    table = {
-        kind: {"scores": knots.tolist(), "values": values.tolist()}
-        for kind in ("refined", "line_free")
-    }
+    table = {kind: {"scores": knots.tolist(), "values": values.tolist()} for kind in KINDS}
     (tmp_path / "confidence.json").write_text(json.dumps(table))
     calibration = ConfidenceCalibration.load(tmp_path / "confidence.json")
     for score in (0.3, 0.6, 0.9):

@@ -9,6 +9,7 @@ import pytest
 
 from service.evaluation import upright as eval_upright
 from service.geometry import sphere
+from service.inference.calibration import KINDS
 from service.io import codecs
 
 
@@ -120,7 +121,7 @@ def test_the_confidence_bands_are_those_of_the_calibrated_confidence_the_service
         for path in MODELS.glob("upright*"):
             (models / path.name).symlink_to(path)
         table = {"scores": [0.0, 1.0], "values": [value, value], "count": 2}
-        (models / "confidence.json").write_text(json.dumps({"refined": table, "line_free": table}))
+        (models / "confidence.json").write_text(json.dumps(dict.fromkeys(KINDS, table)))
         out = tmp_path / f"out-{value}"
         args = ["eval-upright", "--images", str(images), "--poses", "2", "--models", str(models)]
         assert main([*args, "--variants", "int8-tta-refine", "--out", str(out)]) == 0

@@ -4,6 +4,7 @@ level panoramas that ``/pipeline`` must leave as they are."""
 from __future__ import annotations
 
 import itertools
+import json
 import math
 from pathlib import Path
 
@@ -16,9 +17,11 @@ from service.evaluation.datasets import real_panoramas
 from service.geometry import sphere
 from service.geometry.vanishing import detect_segments, horizon_lines, refine_upright
 from service.inference.axis import AXES
+from service.inference.calibration import ConfidenceCalibration
 from service.pipeline.engine import Engine, PipelineOptions, UprightOptions
 from service.pipeline.orientation import (
     LINE_FREE_ERRORS,
+    ORIENTATIONS,
     PRIORS,
     ErrorModel,
     OrientationPrior,
@@ -249,3 +252,29 @@ def test_the_horizon_lines_of_a_sea_sharpen_a_line_free_answer(engine, pitch_rol
     assert result.abstained == (sphere.tilt_deg(v) >= 5.0)  # as a line-free answer
     blended = engine.estimate_upright(poses.tilt(sky_and_ground(512, 12.0), v), UprightOptions())
     assert not blended.refinement.refined  # no edge, no horizon lines: the CNN's answer
+
+
+def test_a_sharpened_answer_is_given_the_confidence_of_a_line_free_one(engine, tmp_path):
+    """A room (the lines find its frame), poles on a sky (a weak vertical sharpens the CNN's
+    answer) and a sky over a blurred ground (the CNN alone), through a calibration whose two
+    tables are constants of their own: the sharpened answer is weighed as a line-free one."""
+    values = {"refined": 0.91, "line_free": 0.33}
+    tables = {kind: {"scores": [0.0, 1.0], "values": [value] * 2} for kind, value in values.items()}
+    path = tmp_path / "confidence.json"
+    path.write_text(json.dumps(tables | {"upright": tables}))
+    served = Engine(engine.upright, engine.axis, calibration=ConfidenceCalibration.load(path))
+    v = sphere.pitch_roll_to_vector(-20.0, 12.0)
+    scenes = [
+        ("refined", generate(5, height=256, kind="indoor").rgb, False),
+        ("line_free", poles(5, 512), True),
+        ("line_free", sky_and_ground(512, 12.0), False),
+    ]
+    try:
+        for kind, scene, sharpened in scenes:
+            for orientation in ORIENTATIONS:
+                options = UprightOptions(orientation=orientation)
+                result = served.estimate_upright(poses.tilt(scene, v), options)
+                assert (result.kind, result.confidence) == (kind, pytest.approx(values[kind]))
+                assert result.refinement.weak == sharpened
+    finally:
+        served.close()

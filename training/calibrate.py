@@ -8,8 +8,9 @@ The poses follow the prior's protocols (``--tilts``; by default the whole sphere
 level and handheld in turn for ``upright``). The ``any`` tables are the file's top level,
 another prior's its own section (``service.inference.calibration``); the rest of the file is
 kept. Each answer's raw score and whether it is under 5 degrees feed one isotonic
-fit per kind of answer (``refined``, ``line_free``; ``service.inference.calibration``). The
-validation split is not used. It prints, per kind, the count, the share under 5 degrees, the
+fit per kind of answer (``UprightResult.kind``: ``refined``, ``line_free``), each value the
+share of at least ``--min-count`` answers.
+The validation split is not used. It prints, per kind, the count, the share under 5 degrees, the
 share flagged and the inverted answers without the flag.
 """
 
@@ -51,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     options = UprightOptions(orientation=args.orientation)
     for image, v, _ in tqdm(samples, desc="calibration"):
         result = engine.estimate_upright(image, options)
-        kind = "refined" if result.refinement and result.refinement.refined else "line_free"
+        kind = result.kind
         error = sphere.angular_error_deg(result.vector, v)
         records[kind].append((result.confidence or 0.0, error, result.flipped_suspect))
     engine.close()
@@ -61,12 +62,17 @@ def run(args: argparse.Namespace) -> int:
         f"condition), {args.synthetic} synthetic scenes from seed {CALIBRATION_SCENES}, "
         f"orientation prior {args.orientation}",
         "seed": args.seed,
+        "min_count": args.min_count,
     }
     for kind, rows in records.items():
         scores = np.array([r[0] for r in rows])
         errors = np.array([r[1] for r in rows])
         flags = np.array([r[2] for r in rows], bool)
-        knots, values = isotonic(scores, errors < 5) if rows else (np.array([0.0]), np.array([0.0]))
+        knots, values = (
+            isotonic(scores, errors < 5, args.min_count)
+            if rows
+            else (np.array([0.0]), np.array([0.0]))
+        )
         tables[kind] = {"scores": knots.tolist(), "values": values.tolist(), "count": len(rows)}
         if rows:
             print(

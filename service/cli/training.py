@@ -8,6 +8,7 @@ import argparse
 import importlib
 
 from service.evaluation.poses import TILT_PROTOCOLS
+from service.inference.calibration import MIN_BLOCK_ANSWERS
 from service.inference.depth import VIEW_COUNTS
 from service.inference.manifest import DEFAULT_UPRIGHT_MODEL
 from service.pipeline.orientation import ORIENTATIONS
@@ -210,6 +211,12 @@ def add_calibrate_confidence(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--condition-share", type=float, default=0.5)
     p.add_argument("--synthetic", type=int, default=200, help="unseen synthetic scenes")
     p.add_argument("--seed", type=int, default=31)
+    p.add_argument(
+        "--min-count",
+        type=int,
+        default=MIN_BLOCK_ANSWERS,
+        help="answers behind each table value at least (small blocks pooled)",
+    )
     p.add_argument(
         "--orientation",
         choices=ORIENTATIONS,

@@ -1,10 +1,12 @@
 """Calibrated confidence: the raw agreement scores mapped to the chance of being under 5 degrees.
 
-``models/confidence.json`` holds, for each kind of answer (``refined``: the lines found the
-vertical; ``line_free``: the CNN's horizon views answered), a monotone table of (raw score,
-share of answers under 5 degrees) fitted by isotonic regression on training-split poses and
-synthetic scenes (``upright360 calibrate-confidence``). ``confidence`` in the API is that
-share: an answer with confidence 0.95 was under 5 degrees in about 95% of such cases.
+``models/confidence.json`` holds, for each kind of answer (``pipeline.upright.answer_kind``:
+``refined``, the lines found the vertical; ``line_free``, the CNN's horizon views answered,
+sharpened by a weak vertical or horizon lines or not), a monotone table of (raw score, share
+of answers under 5 degrees) fitted by isotonic regression on training-split poses and
+synthetic scenes (``upright360 calibrate-confidence``).
+``confidence`` in the API is that share: an answer with confidence 0.95 was under 5 degrees
+in about 95% of such cases.
 
 The top-level tables are those of the ``any`` orientation prior (fitted on poses over the
 whole sphere); a section named after another prior (``upright``) holds that prior's own
@@ -20,14 +22,20 @@ from pathlib import Path
 
 import numpy as np
 
-KINDS = ("refined", "line_free")
+KINDS = ("refined", "line_free")  # pipeline.upright.answer_kind
 PRIOR_SECTIONS = ("upright",)  # orientation priors that may have tables of their own
 DEFAULT_CALIBRATION = "confidence.json"
+MIN_BLOCK_ANSWERS = 20  # answers behind each value of a table (chosen on training-side data)
 
 
-def isotonic(scores: np.ndarray, outcomes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def isotonic(
+    scores: np.ndarray, outcomes: np.ndarray, min_count: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
     """The non-decreasing fit of ``outcomes`` (0/1) against ``scores`` (pool adjacent
-    violators): (knot scores, fitted values), one knot per pooled block, at its mean score."""
+    violators): (knot scores, fitted values), one knot per pooled block, at its mean score.
+    A block of fewer than ``min_count`` answers is then pooled with the block below it (the
+    lowest with the one above), from the top down, so that no value is the share of a
+    handful: a few right answers at the top would otherwise be given 1.0."""
     order = np.argsort(scores, kind="stable")
     x, y = np.asarray(scores, float)[order], np.asarray(outcomes, float)[order]
     blocks: list[list[float]] = []  # [sum of y, count, sum of x]
@@ -36,6 +44,13 @@ def isotonic(scores: np.ndarray, outcomes: np.ndarray) -> tuple[np.ndarray, np.n
         while len(blocks) > 1 and blocks[-2][0] / blocks[-2][1] > blocks[-1][0] / blocks[-1][1]:
             total, count, xs = blocks.pop()
             blocks[-1] = [blocks[-1][0] + total, blocks[-1][1] + count, blocks[-1][2] + xs]
+    small = [i for i, block in enumerate(blocks) if block[1] < min_count]
+    while small and len(blocks) > 1:
+        i = small[-1]
+        low = i - 1 if i > 0 else 0  # pooled into blocks[low], its neighbour removed
+        blocks[low] = [a + b for a, b in zip(blocks[low], blocks[low + 1], strict=True)]
+        del blocks[low + 1]
+        small = [i for i, block in enumerate(blocks) if block[1] < min_count]
     knots = np.array([b[2] / b[1] for b in blocks])
     values = np.array([b[0] / b[1] for b in blocks])
     return knots, values

@@ -124,6 +124,19 @@ class UprightResult:
     abstained: bool = False
     abstain_reason: str | None = None
 
+    @property
+    def kind(self) -> str | None:
+        """The kind of answer whose calibration table weighs it (``answer_kind``); None
+        without refinement."""
+        return None if self.axis is None else answer_kind(self.refinement)
+
+
+def answer_kind(refinement: Refinement | None) -> str:
+    """The kind of an answer of the lines' search (``calibration.KINDS``): ``refined`` where
+    the lines found the frame, else ``line_free``, sharpened (``sharpen_line_free``) or not."""
+    found = refinement is not None and refinement.refined and not refinement.weak
+    return "refined" if found else "line_free"
+
 
 def combined_confidence(model: float | None, lines: float, correction_deg: float) -> float:
     """1 - (1 - model * a)(1 - lines): the line evidence's confidence, raised by the CNN's as
@@ -378,7 +391,7 @@ def estimate_upright(
             prior.confidence, refinement.confidence, refinement.correction_deg
         )
         confidence = calibrated(
-            calibration, "refined", raw * decision.probability, orientation.name
+            calibration, answer_kind(refinement), raw * decision.probability, orientation.name
         )
         abstained = orientation.abstains(decision.probability, refinement.vector)
         suspect = decision.probability < SURE_PROBABILITY or abstained
@@ -416,7 +429,7 @@ def estimate_upright(
     refine_ms += (time.perf_counter() - start) * 1000.0
     posterior = orientation.line_free_posterior(decision.probability, vector)
     raw = None if answer.confidence is None else answer.confidence * posterior
-    confidence = calibrated(calibration, "line_free", raw, orientation.name)
+    confidence = calibrated(calibration, answer_kind(refinement), raw, orientation.name)
     abstained = orientation.abstains(posterior, vector)
     suspect = answer.flipped_suspect or decision.probability < SURE_PROBABILITY or abstained
     return UprightResult(
