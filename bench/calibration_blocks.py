@@ -58,6 +58,7 @@ def main() -> None:
     parser.add_argument("--tables", nargs="*", default=[], help="confidence files to score too")
     parser.add_argument("--seed", type=int, default=31, help="calibrate-confidence's seed")
     args = parser.parse_args()
+    files = {path: json.loads(Path(path).read_text()) for path in args.tables}  # read first
     engine = Engine.load(with_depth=False)
     engine.calibration = None  # the raw scores are what the tables map
     fit = datasets.training_folds(*args.data)["fit"]
@@ -79,8 +80,7 @@ def main() -> None:
                 table = isotonic(*fitted[kind], count)
                 knots = len(table[0])
                 print(f"  least block {count}: {knots} knots, {score(table, *scored[kind])}")
-            for path in args.tables:
-                whole = json.loads(Path(path).read_text())
+            for path, whole in files.items():
                 section = whole if orientation == "any" else whole[orientation]
                 table = (np.array(section[kind]["scores"]), np.array(section[kind]["values"]))
                 print(f"  {path}: {score(table, *scored[kind])}")
