@@ -44,13 +44,15 @@ def isotonic(
         while len(blocks) > 1 and blocks[-2][0] / blocks[-2][1] > blocks[-1][0] / blocks[-1][1]:
             total, count, xs = blocks.pop()
             blocks[-1] = [blocks[-1][0] + total, blocks[-1][1] + count, blocks[-1][2] + xs]
-    small = [i for i, block in enumerate(blocks) if block[1] < min_count]
-    while small and len(blocks) > 1:
-        i = small[-1]
-        low = i - 1 if i > 0 else 0  # pooled into blocks[low], its neighbour removed
+    i = len(blocks) - 1
+    while i >= 0 and len(blocks) > 1:
+        if blocks[i][1] >= min_count:
+            i -= 1
+            continue
+        low = max(i - 1, 0)  # blocks[i] pooled with the one below (the lowest with the one above)
         blocks[low] = [a + b for a, b in zip(blocks[low], blocks[low + 1], strict=True)]
         del blocks[low + 1]
-        small = [i for i, block in enumerate(blocks) if block[1] < min_count]
+        i = low
     knots = np.array([b[2] / b[1] for b in blocks])
     values = np.array([b[0] / b[1] for b in blocks])
     return knots, values
@@ -99,5 +101,9 @@ class ConfidenceCalibration:
         ``orientation`` prior."""
         if score is None:
             return None
-        knots, values = self.priors.get(orientation, self.tables)[kind]
-        return float(np.interp(score, knots, values))
+        return float(np.interp(score, *self.table(kind, orientation)))
+
+    def table(self, kind: str, orientation: str = "any") -> tuple[np.ndarray, np.ndarray]:
+        """The (knots, values) table of answers of ``kind`` under the ``orientation`` prior:
+        its own section's where it has one, else the top level's."""
+        return self.priors.get(orientation, self.tables)[kind]
