@@ -9,14 +9,23 @@ its world poles (what levelled virtual-tour panoramas carry):
   cap replaced by a strong blur of itself and its rim), as stitching leaves the poles unfilled;
 - ``band``: black above and below a smaller vertical field of view (each side 10-40 degrees);
 - ``tripod``: a dark, irregular blob (6-15 degrees) near the nadir, with three thin legs;
+- ``logo``: a disc of 8-20 degrees at the nadir, a flat colour with a ring and a word or two
+  written across it (a virtual tour's nadir logo);
+- ``shadow``: the photographer's shadow on the floor, a soft dark ellipse from near the nadir
+  out to 35-65 degrees from it;
+- ``glossy``: a dark glossy floor that mirrors the ceiling (the lower hemisphere darkened to
+  0.15-0.5 and the upper one mirrored into it at 0.3-0.7);
+- ``dark-ceiling``: a bright floor under a dark ceiling (the upper hemisphere darkened towards
+  the zenith by 40-75%, the lower one brightened towards the nadir by 20-70%);
 - ``dark``: an underexposed, noisy capture (gain 0.2-0.45, gamma 1.5-2.5, noise sigma 2-5).
 
 *Capture* conditions act on the tilted panorama as delivered: ``jpeg`` (quality 5-20),
 ``small`` (512 x 256) and ``camera``, a consumer 360 camera's rendering instead of an HDRI's
 tone mapping (``camera_render``: a tone curve, white balance and saturation shifts, two-lens
 vignetting and the exposure seam between the lenses, sharpening halos, a nadir logo patch,
-noise, JPEG at a camera's quality). ``none`` is the plain tilt. Pixels: RGB uint8, H x 2H,
-the rotation core's frame; radii in degrees from the pole.
+noise, JPEG at a camera's quality). ``none`` is the plain tilt. A scene and a capture
+condition combine as ``scene+capture`` (``tripod+camera``). Pixels: RGB uint8, H x 2H, the
+rotation core's frame; radii in degrees from the pole.
 """
 
 from __future__ import annotations
@@ -38,11 +47,16 @@ SCENE_CONDITIONS = (
     *(f"{pole}-{fill}" for pole in POLES for fill in FILLS),
     "band",
     "tripod",
+    "logo",
+    "shadow",
+    "glossy",
+    "dark-ceiling",
     "dark",
 )
 CAPTURE_CONDITIONS = ("jpeg", "small", "camera")
 CONDITIONS = ("none", *SCENE_CONDITIONS, *CAPTURE_CONDITIONS)
 SMALL_HW = (256, 512)
+LOGO_WORDS = ("360", "TOUR", "VIEW", "HOME", "PHOTO", "REALTY", "STUDIO", "CAM", "PANO", "LIVE")
 
 
 def _cap_rows(height: int, radius_deg: float) -> int:
@@ -121,6 +135,96 @@ def _tripod(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return out
 
 
+def _nadir_plane(height: int, width: int, radius_deg: float) -> tuple[int, np.ndarray]:
+    """The rows within ``radius_deg`` of the nadir and the gnomonic coordinates (rows, W, 2)
+    of their pixels on the floor plane one unit below the camera (x, y as the frame's)."""
+    rows = _cap_rows(height, radius_deg)
+    d = sphere.equirect_directions(height, width)[height - rows :]
+    return rows, d[..., :2] / np.maximum(-d[..., 2:3], 1e-6)
+
+
+def _logo(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A nadir disc of 8-20 degrees: a flat colour, a ring, a word or two across it, turned."""
+    out = image.copy()
+    height, width = image.shape[:2]
+    radius = rng.uniform(8.0, 20.0)
+    rows, plane = _nadir_plane(height, width, radius)
+    size = 256
+    colour = tuple(int(c) for c in rng.integers(0, 256, 3))
+    ink = tuple(255 - c for c in colour)
+    card = np.zeros((size, size, 3), np.uint8)
+    cv2.circle(card, (size // 2, size // 2), size // 2 - 1, colour, -1, cv2.LINE_AA)
+    cv2.circle(card, (size // 2, size // 2), int(size * 0.44), ink, 3, cv2.LINE_AA)
+    words = rng.choice(LOGO_WORDS, int(rng.integers(1, 3)), replace=False)
+    for k, word in enumerate(words):
+        (w1, _), _ = cv2.getTextSize(word, cv2.FONT_HERSHEY_DUPLEX, 1.0, 3)
+        scale = 0.7 * size / w1 / len(words) ** 0.5
+        (w, h), _ = cv2.getTextSize(word, cv2.FONT_HERSHEY_DUPLEX, scale, 3)
+        y = size // 2 + h // 2 + (k - (len(words) - 1) / 2) * 1.5 * h
+        cv2.putText(card, word, ((size - w) // 2, int(y)), cv2.FONT_HERSHEY_DUPLEX, scale, ink, 3)
+    turn = cv2.getRotationMatrix2D((size / 2, size / 2), rng.uniform(0, 360), 1.0)
+    card = cv2.warpAffine(card, turn, (size, size), borderValue=colour)
+    reach = math.tan(math.radians(radius))
+    inside = np.hypot(plane[..., 0], plane[..., 1]) < reach
+    # card column along -y, row along -x: readable from above, as in a view straight down
+    map_xy = ((-plane[..., ::-1] / reach) * 0.5 + 0.5) * (size - 1)
+    drawn = cv2.remap(
+        card,
+        map_xy[..., 0].astype(np.float32),
+        map_xy[..., 1].astype(np.float32),
+        cv2.INTER_LINEAR,
+    )
+    out[height - rows :][inside] = drawn[inside]
+    return out
+
+
+def _shadow(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """The photographer's shadow: a soft ellipse on the floor plane from near the nadir out
+    to 35-65 degrees from it in a random azimuth, darkening by 30-65%."""
+    out = image.astype(np.float32)
+    height, width = image.shape[:2]
+    far = rng.uniform(35.0, 65.0)
+    rows, plane = _nadir_plane(height, width, far + 10.0)
+    azimuth = rng.uniform(0.0, 2.0 * math.pi)
+    along = plane[..., 0] * math.cos(azimuth) + plane[..., 1] * math.sin(azimuth)
+    across = -plane[..., 0] * math.sin(azimuth) + plane[..., 1] * math.cos(azimuth)
+    start, end = rng.uniform(-0.15, 0.1), math.tan(math.radians(far))
+    centre, half = (start + end) / 2.0, (end - start) / 2.0
+    half_width = rng.uniform(0.12, 0.3)
+    inside = ((along - centre) / half) ** 2 + (across / half_width) ** 2
+    soft = np.clip((1.3 - inside) / 0.6, 0.0, 1.0)
+    soft = cv2.GaussianBlur(soft.astype(np.float32), (0, 0), sigmaX=max(1.0, width / 400))
+    gain = 1.0 - rng.uniform(0.3, 0.65) * soft
+    out[height - rows :] *= gain[..., None]
+    return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+
+
+def _glossy(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A dark glossy floor: the lower hemisphere darkened and the upper one mirrored into it
+    (a reflection about the horizon), blurred a little."""
+    x = image.astype(np.float32)
+    height, width = image.shape[:2]
+    half = height // 2
+    mirrored = x[:half][::-1]
+    sigma = rng.uniform(0.5, 3.0) * width / 1024.0
+    mirrored = cv2.GaussianBlur(mirrored, (0, 0), sigmaX=sigma)
+    floor = rng.uniform(0.15, 0.5) * x[height - half :]
+    x[height - half :] = floor + rng.uniform(0.3, 0.7) * mirrored
+    return np.clip(x + 0.5, 0, 255).astype(np.uint8)
+
+
+def _dark_ceiling(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A bright floor under a dark ceiling: gains falling to 0.25-0.6 at the zenith and rising
+    to 1.2-1.7 at the nadir, smoothly from 1 at the horizon."""
+    x = image.astype(np.float32)
+    height = image.shape[0]
+    lat = np.sin(sphere.latitudes(height)).astype(np.float32)  # 1 zenith .. -1 nadir
+    top, bottom = rng.uniform(0.25, 0.6), rng.uniform(1.2, 1.7)
+    gain = np.where(lat > 0, 1.0 - (1.0 - top) * lat**2, 1.0 + (bottom - 1.0) * lat**2)
+    x *= gain[:, None, None]
+    return np.clip(x + 0.5, 0, 255).astype(np.uint8)
+
+
 def underexpose(
     image: np.ndarray, gain: float, gamma: float, noise_sigma: float, rng: np.random.Generator
 ) -> np.ndarray:
@@ -183,6 +287,10 @@ _APPLY: dict[str, Callable[[np.ndarray, np.random.Generator], np.ndarray]] = {
     **{f"{pole}-{fill}": _cap(pole, fill) for pole in POLES for fill in FILLS},
     "band": _band,
     "tripod": _tripod,
+    "logo": _logo,
+    "shadow": _shadow,
+    "glossy": _glossy,
+    "dark-ceiling": _dark_ceiling,
     "dark": _dark,
     "jpeg": _jpeg,
     "small": _small,
@@ -198,11 +306,24 @@ def captured(
     hw: tuple[int, int] | None = None,
 ) -> np.ndarray:
     """The panorama a camera with up vector ``v`` delivers of the ``upright`` one (RGB uint8)
-    under condition ``name``; resized to ``hw`` last when given (``poses.tilt``)."""
-    if name not in CONDITIONS:
-        raise ValueError(f"condition must be one of {CONDITIONS}. Got {name!r}.")
-    scene = _APPLY[name](upright, rng) if name in SCENE_CONDITIONS else upright
+    under condition ``name`` (one of ``CONDITIONS``, or ``scene+capture``); resized to ``hw``
+    last when given (``poses.tilt``)."""
+    scene_name, capture_name = split_condition(name)
+    scene = _APPLY[scene_name](upright, rng) if scene_name else upright
     tilted = poses.tilt(scene, v)
-    if name in CAPTURE_CONDITIONS:
-        tilted = _APPLY[name](tilted, rng)
+    if capture_name:
+        tilted = _APPLY[capture_name](tilted, rng)
     return tilted if hw is None else pixels.resize_image(tilted, hw)
+
+
+def split_condition(name: str) -> tuple[str | None, str | None]:
+    """(scene condition, capture condition) of a condition's name, None for none;
+    ``ValueError`` for an unknown name or a combination other than ``scene+capture``."""
+    parts = name.split("+")
+    if len(parts) == 2 and parts[0] in SCENE_CONDITIONS and parts[1] in CAPTURE_CONDITIONS:
+        return parts[0], parts[1]
+    if len(parts) == 1 and name in CONDITIONS:
+        return (name if name in SCENE_CONDITIONS else None), (
+            name if name in CAPTURE_CONDITIONS else None
+        )
+    raise ValueError(f"condition must be one of {CONDITIONS} or scene+capture. Got {name!r}.")

@@ -1,19 +1,30 @@
 """The real upright panoramas (folders with a ``SOURCES.tsv``) and their fixed splits.
 
-Two collections are read: ``panoramas/`` (a ``repo`` column: the source repository) and
-``hdri/`` (a ``source`` column: HDRI environment maps, one place each). The split unit is the
-*group*, so that near-duplicates of one house or one place never land on both sides:
+Three collections are read: ``panoramas/`` (a ``repo`` column: the source repository),
+``hdri/`` (a ``source`` column: HDRI environment maps, one place each) and ``camera/`` (a
+``camera_or_render`` column: photos as 360 cameras deliver them, from two repositories). The
+split unit is the *group*, so that near-duplicates of one house or one place never land on
+both sides:
 
 - ``panoramas/``: the source repository; validation = ``VALIDATION_REPOS`` (9 images, the
   split of earlier releases, kept so that its figures stay comparable);
 - ``hdri/``: the place, the first word of the asset name (``GoldenGateBridge3`` and
   ``golden_gate_hills`` are both ``golden``); validation = the places whose SHA-256 (first 8
-  hex digits as an integer) is divisible by 3.
+  hex digits as an integer) is divisible by 3;
+- ``camera/``: the place, the asset name without a trailing ``-<digit>`` (``bma-0`` and
+  ``bma-1`` are ``bma``), the library halls one place (``CAMERA_PLACES``, as the folder's
+  README asks); validation by the same hash rule as ``hdri/``.
 
-The rule was written down before any result on these images was seen (42 HDRI images: 28
-outdoor, 14 indoor; with ``panoramas/``, 51 validation images, 30 outdoor and 21 indoor).
-Inside the training split, ``selection_fold`` holds out the groups whose hash is 1 modulo 7,
-for choosing checkpoints and parameters without the validation split.
+The rules were written down before any result on these images was seen (42 HDRI images: 28
+outdoor, 14 indoor; with ``panoramas/``, 51 validation images, 30 outdoor and 21 indoor;
+``camera/`` gives 5 more, 2 indoor). Inside the training split, ``selection_fold`` holds out
+the groups whose hash is 1 modulo 7, for choosing checkpoints and parameters without the
+validation split (no camera place falls there).
+
+Each panorama has a *source type* (``SOURCE_TYPES``): ``camera`` (a camera's photo: ``camera/``
+and the real photos of ``panoramas/``), ``hdri`` (a tone-mapped HDRI) or ``render`` (a
+synthetic rendering: the Structured3D images of ``panoramas/``, whose notes say
+``SYNTHETIC``); evaluations report each apart.
 """
 
 from __future__ import annotations
@@ -34,6 +45,8 @@ VALIDATION_REPOS = frozenset(
         "kaustubh-sadekar/OmniCV-Lib",
     }
 )
+CAMERA_PLACES = {"multires-6th-floor": "multires-library"}  # two halls of one library
+SOURCE_TYPES = ("camera", "hdri", "render")
 HDRI_VALIDATION_MODULUS = 3  # an HDRI place is validation when its hash is 0 modulo this
 SELECTION_MODULUS = 7  # a training group is in the selection fold when its hash is 1 modulo this
 
@@ -41,13 +54,14 @@ SELECTION_MODULUS = 7  # a training group is in the selection fold when its hash
 @dataclass(frozen=True)
 class RealPanorama:
     """One row of a collection's SOURCES.tsv: the file, where it came from, indoor/outdoor,
-    its licence, and its split ``group``."""
+    its licence, its split ``group`` and its ``source_type`` (``SOURCE_TYPES``)."""
 
     path: Path
     repo: str
     kind: str
     licence: str
     group: str
+    source_type: str = "camera"
 
 
 def place_of(file_name: str) -> str:
@@ -57,6 +71,13 @@ def place_of(file_name: str) -> str:
     asset = re.sub(r"_1k1?$", "", asset)
     asset = re.sub(r"(?<=[a-z])(?=[A-Z])", "_", asset).lower()
     return re.split(r"[_\d]+", asset)[0] or asset
+
+
+def camera_place_of(file_name: str) -> str:
+    """The place of a ``camera/`` file ``<owner>__<repo>__<asset>.jpg``: the asset name without
+    a trailing ``-<digit>``, then ``CAMERA_PLACES``."""
+    asset = re.sub(r"-\d+$", "", file_name.rsplit("__", 1)[-1].rsplit(".", 1)[0])
+    return CAMERA_PLACES.get(asset, asset)
 
 
 def group_hash(group: str) -> int:
@@ -71,18 +92,23 @@ def real_panoramas(*data_dirs: str | Path) -> list[RealPanorama]:
         with (data_dir / "SOURCES.tsv").open(newline="") as handle:
             rows = list(csv.DictReader(handle, delimiter="\t"))
         for row in rows:
-            if "repo" in row:  # panoramas/: split by repository
+            if "camera_or_render" in row:  # camera/: split by place
+                repo, licence, source_type = row["repo"], row["repo_license"], "camera"
+                group = "camera:" + camera_place_of(row["file"])
+            elif "repo" in row:  # panoramas/: split by repository
                 repo, licence, group = row["repo"], row["repo_license"], row["repo"]
+                source_type = "render" if "SYNTHETIC" in row.get("notes", "") else "camera"
             else:  # hdri/: split by place
-                repo, licence = row["source"], row["licence"]
+                repo, licence, source_type = row["source"], row["licence"], "hdri"
                 group = "hdri:" + place_of(row["file"])
-            found.append(RealPanorama(data_dir / row["file"], repo, row["kind"], licence, group))
+            path = data_dir / row["file"]
+            found.append(RealPanorama(path, repo, row["kind"], licence, group, source_type))
     return [p for p in found if p.path.is_file()]
 
 
 def is_validation(panorama: RealPanorama) -> bool:
     """The fixed split rule of this module's docstring."""
-    if panorama.group.startswith("hdri:"):
+    if panorama.group.startswith(("hdri:", "camera:")):
         return group_hash(panorama.group) % HDRI_VALIDATION_MODULUS == 0
     return panorama.group in VALIDATION_REPOS
 
