@@ -1,6 +1,6 @@
 """The EfficientNet-Lite feature pyramids: five outputs at strides 2 to 32 with the channels
-each encoder declares, for the shipped Lite0 and for the larger variants that
-``bench.bench_depth_encoder`` costs; Lite0 and Lite1 with their ImageNet weights (training
+each encoder declares, for the shipped Lite0 and for the larger variants whose
+cost docs/results.md records; Lite0 and Lite1 with their ImageNet weights (training
 extra)."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """A light monocular 360 depth network: EfficientNet-Lite0 encoder (a larger Lite for its
-cost, ``bench.bench_depth_encoder``), U-Net-style decoder.
+cost: docs/results.md, the depth encoder's cost), U-Net-style decoder.
 
 Equirectangular input of any H x 2H size with H a multiple of 32. Longitude is circular: the
 input is padded by 32 columns each side with the opposite edge before the encoder (so the

@@ -38,7 +38,7 @@ from service.inference.manifest import DEFAULT_MODELS_DIR, load_manifest, write_
 from training.upright_data import build_pose_cache, real_sources, synthetic_sources
 
 CALIBRATION_SEED = 777  # a lattice of its own, not the training or evaluation poses
-# first synthetic seed (the upright training's start at 1e6, tune_refine's at 2e6, eval-depth's 4e6)
+# first synthetic seed (upright training from 1e6, depth training 2e6, eval-depth 4e6)
 CALIBRATION_SCENES = 6_000_000
 
 

@@ -38,8 +38,8 @@ vector, so the line segments of the panorama pin it down to a fraction of a degr
 Contract: ``refine_upright(...).vector`` is v0 (normalised) when ``refined`` is False, and
 otherwise within ``max_deviation_deg`` of v0. A v0 that is far off can be "refined" onto a
 different line family (e.g. a horizontal vanishing point) only if that family lies within the
-gate of v0; refinement sharpens a prior, it does not replace it. ``bench/tune_refine.py``
-compares gates; the README says why the default stays at 30 degrees. The service calls this
+gate of v0; refinement sharpens a prior, it does not replace it. The gates were
+compared on training data (docs/results.md); the default stays at 30 degrees. The service calls this
 through ``service.pipeline.refine_estimate``, which searches a wider gate when this one finds
 nothing, shows every answer to the CNN, and lets the CNN choose among the axes of the room
 frame (``room_axes``) when it is far off or upside down.
