@@ -114,10 +114,13 @@ def export_depth(
             "name": "upright360-depth",
             "task": "depth",
             "file": path.name,
+            "projection": "equirectangular",
             "input": input_spec(hw),
             "output": {
                 "name": "depth",
                 "kind": "depth",
+                "distance": "ray",
+                "invariance": "none" if metric else "scale",
                 "metric": metric,
                 "unit": unit,
                 "valid_range": [0.1, 50.0],

@@ -20,7 +20,7 @@ import numpy as np
 from service.geometry import sphere
 from service.inference import preprocess
 from service.inference.manifest import DEFAULT_MODELS_DIR, ModelManifest, load_manifest
-from service.inference.sessions import create_session, run_single_output
+from service.inference.sessions import CPU, Providers, create_session, run_single_output
 
 AXES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
 AXIS_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
@@ -91,13 +91,15 @@ def exact_axis_views(image: np.ndarray, count: int = 8) -> tuple[np.ndarray, np.
 class AxisClassifier:
     """An ONNX AxisUp model with its manifest."""
 
-    def __init__(self, manifest: ModelManifest, threads: int = 0) -> None:
+    def __init__(
+        self, manifest: ModelManifest, threads: int = 0, providers: Providers = CPU
+    ) -> None:
         if manifest.task != "upright_axis" or manifest.output.get("kind") != "axis_probabilities":
             raise ValueError(f"{manifest.path}: not an axis_probabilities upright_axis model")
         if tuple(manifest.output.get("axes", ())) != AXIS_NAMES:
             raise ValueError(f"{manifest.path}: axes must be {AXIS_NAMES}")
         self.manifest = manifest
-        self.session = create_session(manifest, threads)
+        self.session = create_session(manifest, threads, providers)
 
     @classmethod
     def from_models_dir(

@@ -2,8 +2,8 @@
 
 Every model input goes: any decoded panorama -> ``model_input`` (``pixels.to_rgb8``, then
 ``pixels.resize_image`` to the manifest's size, area when shrinking) -> ``normalise`` (float32
-NCHW, ``(x / 255 - mean) / std``). Training code imports these functions; it never writes its
-own.
+NCHW, or NHWC where a manifest says so, ``(x / 255 - mean) / std``). Training code imports
+these functions; it never writes its own.
 """
 
 from __future__ import annotations
@@ -22,13 +22,15 @@ def normalise(
     images: np.ndarray,
     mean: Sequence[float] = IMAGENET_MEAN,
     std: Sequence[float] = IMAGENET_STD,
+    layout: str = "NCHW",
 ) -> np.ndarray:
-    """(N, H, W, 3) or (H, W, 3) uint8 RGB -> (N, 3, H, W) float32, (x / 255 - mean) / std."""
+    """(N, H, W, 3) or (H, W, 3) uint8 RGB -> (N, 3, H, W) float32 (``layout`` NCHW) or
+    (N, H, W, 3) (NHWC), (x / 255 - mean) / std."""
     batch = images[None] if images.ndim == 3 else images
     x = batch.astype(np.float32) * np.float32(1.0 / 255.0)
     x -= np.asarray(mean, np.float32)
     x /= np.asarray(std, np.float32)
-    return np.ascontiguousarray(x.transpose(0, 3, 1, 2))
+    return x if layout == "NHWC" else np.ascontiguousarray(x.transpose(0, 3, 1, 2))
 
 
 def model_input(image: np.ndarray, hw: tuple[int, int]) -> np.ndarray:

@@ -28,7 +28,7 @@ from service.inference.manifest import (
     ModelManifest,
     load_manifest,
 )
-from service.inference.sessions import create_session, run_single_output
+from service.inference.sessions import CPU, Providers, create_session, run_single_output
 
 TTA_SHIFT_FRACTIONS = (0.0, 0.25, 0.5, 0.75)
 HORIZON_VIEW_AZIMUTHS_DEG = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
@@ -138,14 +138,16 @@ def combine_views(vectors: np.ndarray) -> tuple[np.ndarray, float, bool]:
 class UprightEstimator:
     """An ONNX upright model (VectorUp or AnglesUp) with its manifest."""
 
-    def __init__(self, manifest: ModelManifest, threads: int = 0) -> None:
+    def __init__(
+        self, manifest: ModelManifest, threads: int = 0, providers: Providers = CPU
+    ) -> None:
         if manifest.task != "upright":
             raise ValueError(f"{manifest.path}: manifest task is {manifest.task!r}, not 'upright'")
         kind = manifest.output.get("kind")
         if kind not in ("unit_vector", "polar_azimuth_deg"):
             raise ValueError(f"{manifest.path}: unknown upright output kind {kind!r}")
         self.manifest = manifest
-        self.session = create_session(manifest, threads)
+        self.session = create_session(manifest, threads, providers)
 
     @classmethod
     def from_models_dir(
