@@ -155,7 +155,9 @@ class OracleDepth:
         self.depth_upright = depth_upright
         self.view_rotation = np.eye(3)
 
-    def predict_model_size(self, image: np.ndarray, pool: object = None) -> DepthPrediction:
+    def predict_model_size(
+        self, image: np.ndarray, pool: object = None, up: object = None
+    ) -> DepthPrediction:
         return DepthPrediction(
             resample.rotate_depth(self.depth_upright, self.view_rotation, (128, 256)), 0.0
         )

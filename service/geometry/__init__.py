@@ -1,5 +1,6 @@
 """The rotation core: sphere conventions (``sphere``), equirectangular resampling
-(``resample``), pinhole views (``perspective``), vanishing points of line segments
+(``resample``), pinhole views (``perspective``) and sets of them covering the sphere, cut,
+overlapping and blended back (``view_sets``), vanishing points of line segments
 (``vanishing``), the horizontal planes of a depth map (``planes``), point clouds
 (``pointcloud``) and textured glTF meshes (``mesh``, with pygltflib).
 

@@ -20,10 +20,12 @@ from functools import cached_property
 import numpy as np
 
 from service.geometry import resample, sphere
-from service.inference.depth import DepthEstimator, resample_depth
+from service.inference.depth import resample_depth
 from service.io import pixels
 from service.pipeline.metric import MetricScale, floor_scale
+from service.pipeline.panorama_depth import DepthModel
 from service.pipeline.upright import UprightResult
+from service.pipeline.view_alignment import ViewAlignment
 
 DEFAULT_THRESHOLD_DEG = 14.0
 """psi, degrees: below this tilt the panorama is not rotated (the paper's hybrid rule)."""
@@ -41,7 +43,9 @@ class PipelineResult:
     (de-rotated), or the aligned depth when ``derotate`` is off; ``depth_metric``: whether the
     depth values are metres (scaled from the floor, or the depth manifest's ``metric``) or
     relative; ``scale``: how (``metric.MetricScale``); ``source``: where ``vector`` came from
-    (``request``, ``metadata`` or ``image``, ``pipeline.photo_sphere``).
+    (``request``, ``metadata`` or ``image``, ``pipeline.photo_sphere``); ``depth_model``: the
+    name of the depth model; ``alignment``: how its views were made one depth
+    (``view_alignment.ViewAlignment``; None for one equirectangular forward).
     """
 
     vector: np.ndarray
@@ -57,6 +61,8 @@ class PipelineResult:
     scale: MetricScale
     timings_ms: dict[str, float] = field(default_factory=dict)
     source: str = "image"
+    depth_model: str = "depth"
+    alignment: ViewAlignment | None = None
 
     @property
     def depth_in_aligned_frame(self) -> bool:
@@ -89,7 +95,7 @@ class PipelineResult:
 def run_pipeline(
     image: np.ndarray,
     v: np.ndarray,
-    depth_model: DepthEstimator,
+    depth_model: DepthModel,
     threshold_deg: float = DEFAULT_THRESHOLD_DEG,
     derotate: bool = True,
     upright: UprightResult | None = None,
@@ -98,6 +104,7 @@ def run_pipeline(
     camera_height_m: float | None = None,
     source: str = "image",
     valid: np.ndarray | None = None,
+    depth_name: str = "depth",
 ) -> PipelineResult:
     """Align an H x 2H panorama with its up vector ``v``, estimate depth, and de-rotate it.
 
@@ -106,7 +113,9 @@ def run_pipeline(
     ``pool``: for the depth model's views (``DepthEstimator.predict_model_size``).
     ``camera_height_m``: the camera's height above the floor, metres, for the metric scale
     (None: the depth stays as the model gives it). ``source``: where ``v`` came from;
-    ``valid``: the captured pixels of a partial panorama (None: all), the depth 0 elsewhere.
+    ``valid``: the captured pixels of a partial panorama (None: all), the depth 0 elsewhere;
+    ``depth_name``: the depth model's name, for the result. A model that needs gravity (an
+    affine one's floor) is told the world's up where the panorama is left as it is.
     """
     timings = dict(upright.timings_ms) if upright else {}
     v = sphere.as_unit_vector(v)
@@ -124,7 +133,7 @@ def run_pipeline(
     start = time.perf_counter()
     aligned = resample.rotate(image, q, threads=threads) if applied else image
     timings["align"] = (time.perf_counter() - start) * 1000.0
-    prediction = depth_model.predict_model_size(aligned, pool)
+    prediction = depth_model.predict_model_size(aligned, pool, None if applied else v)
     small = prediction.depth
     timings["depth"] = prediction.inference_ms
     if valid is not None:  # the model's depth is in the aligned frame
@@ -168,6 +177,8 @@ def run_pipeline(
         scale=scale,
         timings_ms=timings,
         source=source,
+        depth_model=depth_name,
+        alignment=prediction.alignment,
     )
 
 
