@@ -85,8 +85,26 @@ def test_unknown_paths_share_one_metrics_label(app_client):
 
 def test_models_lists_the_engines_manifests(app_client):
     models = app_client.get("/models").json()
-    assert set(models) == {"vectorup", "anglesup", "axis", "depth"}
+    assert set(models) == {
+        "vectorup",
+        "anglesup",
+        "axis",
+        "depth",
+        "depth_models",
+        "execution_providers",
+    }
     assert models["vectorup"]["name"] == "vectorup-int8"
+    assert models["execution_providers"] == ["CPUExecutionProvider"]
+    (name,) = models["depth_models"]  # the bundled model alone, the default
+    bundled = models["depth_models"][name]
+    assert name == "depth" and bundled["default"] and bundled["manifest"] == models["depth"]
+    assert (bundled["projection"], bundled["kind"], bundled["invariance"]) == (
+        "equirectangular",
+        "depth",
+        "scale",
+    )
+    assert bundled["file_bytes"] == (MODELS / "depth.onnx").stat().st_size
+    assert bundled["input_size"] == [256, 512] and "CPUExecutionProvider" in bundled["providers"]
 
 
 @pytest.fixture(scope="module")

@@ -77,14 +77,15 @@ class UprightClient:
         params = _params({**options, "output": "image", "image_format": image_format})
         return _check(self._http.post("/upright", files=_files(image), params=params)).content
 
-    def depth(self, image: ImageInput, depth_format: str = "exr") -> bytes:
-        """POST /depth: the encoded depth of the image as given (EXR by default)."""
-        params = {"format": depth_format}
+    def depth(self, image: ImageInput, depth_format: str = "exr", **options: Any) -> bytes:
+        """POST /depth: the encoded depth of the image as given (EXR by default). Options:
+        depth_model."""
+        params = _params({"format": depth_format, **options})
         return _check(self._http.post("/depth", files=_files(image), params=params)).content
 
     def pipeline(self, image: ImageInput, **options: Any) -> PipelineResponse:
         """POST /pipeline (JSON). Options: threshold_deg, derotate, image_format, upright
-        (a vector as "x,y,z" or a sequence), model, augment."""
+        (a vector as "x,y,z" or a sequence), model, augment, depth_model."""
         upright = options.get("upright")
         if upright is not None and not isinstance(upright, str):
             options["upright"] = ",".join(str(float(x)) for x in upright)

@@ -24,6 +24,7 @@ INPUT_STATUS = {
     "invalid_upright": 422,
     "invalid_cropped_area": 422,
     "invalid_request": 422,
+    "unknown_depth_model": 422,
 }
 
 

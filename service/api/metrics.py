@@ -1,5 +1,5 @@
 """Prometheus metrics (``prometheus_client``): request counts and latencies, inference time
-per model, requests refused with 503.
+per model, requests refused with 503, and the execution providers the models run on.
 
 With several worker processes (``upright360 serve --workers N``) the serve command points
 ``PROMETHEUS_MULTIPROC_DIR`` at a fresh folder before the workers start; each worker then
@@ -11,11 +11,18 @@ URLs cannot grow the label set.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Sequence
 from pathlib import Path
 
 import prometheus_client
-from prometheus_client import CollectorRegistry, Counter, Histogram, generate_latest, multiprocess
+from prometheus_client import (
+    CollectorRegistry,
+    Counter,
+    Gauge,
+    Histogram,
+    generate_latest,
+    multiprocess,
+)
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 LATENCY_BUCKETS_S = (0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0)
@@ -54,6 +61,14 @@ class Metrics:
             "Requests refused with 503 (queue full).",
             registry=self.registry,
         )
+        self.providers = Gauge(
+            "upright360_execution_provider",
+            "The ONNX Runtime execution providers the models run on: 1 for each, labelled with "
+            "its rank in the order of preference (0 first).",
+            ["provider", "rank"],
+            registry=self.registry,
+            multiprocess_mode="max",
+        )
 
     def record_request(self, path: str, status: int, seconds: float) -> None:
         self.requests.labels(path, str(status)).inc()
@@ -63,6 +78,10 @@ class Metrics:
 
     def record_inference(self, model: str, seconds: float) -> None:
         self.inference.labels(model).observe(seconds)
+
+    def record_providers(self, providers: Sequence[str]) -> None:
+        for rank, provider in enumerate(providers):
+            self.providers.labels(provider, str(rank)).set(1)
 
     def render(self) -> str:
         """The Prometheus text exposition format, summed over every worker process."""

@@ -46,9 +46,13 @@ def load_resources(settings: Settings, metrics: Metrics) -> Resources:
             settings.depth_threads,
             settings.image_threads,
             depth_views=settings.depth_views,
+            depth_models=settings.depth_models,
+            providers=settings.providers(),
+            perspective=settings.perspective(),
         )
     except ValueError as exc:
         raise RuntimeError(f"upright360 cannot start: {exc}") from exc
+    metrics.record_providers(engine.providers)
     codecs.set_exr_zip_level(settings.exr_zip_level)
     codecs.set_exr_threads(settings.exr_threads)
     cv2.setNumThreads(resample.resolve_threads(settings.image_threads))  # OpenCV's, per call

@@ -14,6 +14,7 @@ import secrets
 import numpy as np
 
 from service.api.schemas import (
+    DepthAlignment,
     EncodedImage,
     InputInfo,
     PipelineResponse,
@@ -182,6 +183,24 @@ def pipeline_response(
         room_height_m=result.scale.room_height_m,
         room_height_plausible=result.scale.room_height_plausible,
         scale_reason=result.scale.reason,
+        depth_model=result.depth_model,
+        depth_alignment=alignment_fields(result),
+    )
+
+
+def alignment_fields(result: PipelineResult) -> DepthAlignment | None:
+    """The answer's ``depth_alignment`` (``view_alignment.ViewAlignment``), or None."""
+    alignment = result.alignment
+    if alignment is None:
+        return None
+    return DepthAlignment(
+        views=len(alignment.scales),
+        pairs=alignment.pairs,
+        scales=[float(a) for a in alignment.scales],
+        shifts=[float(b) for b in alignment.shifts],
+        shift_source=alignment.shift_source,
+        floor_views=alignment.floor_views,
+        overlap_residual=alignment.overlap_residual,
     )
 
 

@@ -131,6 +131,25 @@ class EncodedImage(BaseModel):
     data: str = Field(description="base64 of the encoded file")
 
 
+class DepthAlignment(BaseModel):
+    """How a perspective model's views, or an affine model's output, became one depth."""
+
+    views: int = Field(description="views the model ran on (1: one panorama)")
+    pairs: int = Field(description="pairs of views that overlap")
+    scales: list[float] = Field(description="each view's output scale, relative")
+    shifts: list[float] = Field(description="each view's output shift (0 unless affine)")
+    shift_source: Literal["floor", "assumed_zero", "none"] = Field(
+        description="where an affine output's shift came from: floor (the horizontal planes "
+        "below the camera), assumed_zero (no floor found: the shift is taken as 0 and the depth "
+        "may bend), none (no shift to solve)"
+    )
+    floor_views: int = Field(description="views whose floor gave their shift")
+    overlap_residual: float | None = Field(
+        description="median relative disagreement of two views where they overlap, after "
+        "alignment (null for one view)"
+    )
+
+
 class PipelineResponse(UprightResponse):
     """The rotation-aware depth pipeline's answer (paper Eq. 2)."""
 
@@ -171,4 +190,9 @@ class PipelineResponse(UprightResponse):
     )
     scale_reason: str | None = Field(
         description="why the depth stayed relative, or why the room height is implausible"
+    )
+    depth_model: str = Field(description="the depth model that answered (GET /models)")
+    depth_alignment: DepthAlignment | None = Field(
+        description="how a perspective model's views or an affine model's shift were solved; "
+        "null for a panorama model known up to a scale (the bundled one)"
     )

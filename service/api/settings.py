@@ -6,16 +6,19 @@ Nothing else in the project reads environment variables.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from pydantic import AliasChoices, Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from service.inference.axis import DEFAULT_AXIS_MODEL
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
+from service.inference.sessions import DEFAULT_PROVIDERS, Providers
 from service.io.decode import DecodeLimits
 from service.pipeline.depth import DEFAULT_THRESHOLD_DEG
 from service.pipeline.engine import ModelNames
 from service.pipeline.metric import DEFAULT_CAMERA_HEIGHT_M
+from service.pipeline.panorama_depth import PerspectiveOptions
 
 
 class Settings(BaseSettings):
@@ -32,7 +35,52 @@ class Settings(BaseSettings):
     axis_model: str = Field(
         DEFAULT_AXIS_MODEL, description="AxisUp manifest name (which signed axis is up)"
     )
-    depth_model: str = Field("depth", description="depth manifest name in models_dir")
+    depth_model: str = Field(
+        "depth", description="the default depth model: a manifest name in models_dir, or a path"
+    )
+    depth_models: list[str] = Field(
+        [],
+        description="further depth models to load, chosen per request with depth_model= by "
+        "their manifest's file name: names in models_dir or paths to manifests (JSON list)",
+    )
+    execution_providers: list[str] = Field(
+        list(DEFAULT_PROVIDERS),
+        description="ONNX Runtime execution providers of every model, in order of preference "
+        "(CPUExecutionProvider, CUDAExecutionProvider, TensorrtExecutionProvider, "
+        "OpenVINOExecutionProvider, or cpu, cuda, tensorrt, openvino); one this onnxruntime "
+        "lacks stops the start",
+    )
+    provider_options: dict[str, dict[str, str]] = Field(
+        {},
+        description="options of each execution provider by its ONNX Runtime name, e.g. "
+        '{"CUDAExecutionProvider": {"device_id": "1"}}',
+    )
+    perspective_views: Literal[6, 20, 80] = Field(
+        20,
+        description="views a perspective depth model sees of a panorama: 6 (a cube with "
+        "overlap), 20 (icosahedral tangent images) or 80 (the icosahedron subdivided once)",
+    )
+    perspective_fov_deg: float | None = Field(
+        None,
+        gt=0,
+        lt=180,
+        description="their horizontal field of view, degrees (None: 110 for 6, 90 for 20, "
+        "55 for 80)",
+    )
+    perspective_view_size: int = Field(
+        384,
+        ge=16,
+        le=4096,
+        description="their size in pixels, square, where the model's input size is dynamic "
+        "(a model of fixed size gets its own)",
+    )
+    perspective_depth_height: int = Field(
+        1024,
+        ge=16,
+        le=4096,
+        description="rows of the equirectangular depth the views are blended into (columns: "
+        "twice as many), before it is rotated back onto the input",
+    )
     max_upload_bytes: int = Field(50_000_000, description="larger uploads get 413")
     max_width: int = Field(12000, description="wider images get 413 (read from the header)")
     max_height: int = Field(6000, description="taller images get 413 (read from the header)")
@@ -110,6 +158,20 @@ class Settings(BaseSettings):
         validation_alias=AliasChoices("PROMETHEUS_MULTIPROC_DIR"),
         description="set by 'upright360 serve --workers N': where the workers' metrics meet",
     )
+
+    def providers(self) -> Providers:
+        """The execution providers of every model, with their options."""
+        return Providers(tuple(self.execution_providers), self.provider_options)
+
+    def perspective(self) -> PerspectiveOptions:
+        """How perspective depth models see a panorama."""
+        return PerspectiveOptions(
+            self.perspective_views,
+            self.perspective_fov_deg,
+            self.perspective_view_size,
+            self.perspective_depth_height,
+            self.image_threads,
+        )
 
     def model_names(self) -> ModelNames:
         """The manifests behind the API's model choices."""

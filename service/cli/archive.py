@@ -31,14 +31,27 @@ from pathlib import Path
 from service import __version__
 from service.api.responses import aligned_file, exr_attributes, pipeline_response, scene_mesh
 from service.api.settings import Settings
-from service.cli.batch import add_glb_options, add_metric_options, input_files
+from service.cli.batch import (
+    add_depth_model_option,
+    add_glb_options,
+    add_metric_options,
+    input_files,
+    load_engine,
+)
 from service.errors import InputError
 from service.inference.manifest import load_manifest
 from service.io import codecs
 from service.io.decode import decode_panorama
 from service.io.files import write_whole
 from service.pipeline.depth import DEFAULT_THRESHOLD_DEG
-from service.pipeline.engine import UPRIGHT_CHOICES, Engine, PipelineOptions, UprightOptions
+from service.pipeline.engine import (
+    UPRIGHT_CHOICES,
+    Engine,
+    PipelineOptions,
+    UprightOptions,
+    depth_manifest_path,
+    depth_model_name,
+)
 from service.pipeline.metric import DEFAULT_CAMERA_HEIGHT_M
 from service.pipeline.orientation import DEFAULT_ORIENTATION, ORIENTATIONS
 from service.pipeline.photo_sphere import metadata_pose
@@ -59,6 +72,7 @@ class Job:
     orientation: str = DEFAULT_ORIENTATION
     camera_height_m: float | None = DEFAULT_CAMERA_HEIGHT_M
     glb_columns: int | None = None  # with a number, NAME.glb too (the glTF scene)
+    depth_model: str | None = None  # a loaded depth model by name (None: the default)
 
 
 def inputs(src: str) -> list[str]:
@@ -84,11 +98,17 @@ def output_names(paths: list[str]) -> dict[str, str]:
     }
 
 
-def model_versions(settings: Settings) -> dict[str, dict]:
-    """Each model of the settings: its manifest name and the SHA-256 of its ONNX file."""
+def model_versions(settings: Settings, depth_model: str | None = None) -> dict[str, dict]:
+    """Each model the job runs: its manifest name and the SHA-256 of its ONNX file (``depth``:
+    the depth model ``depth_model`` names, the default one for None)."""
+    names = asdict(settings.model_names())
+    if depth_model is not None:
+        names["depth"] = next(
+            (e for e in settings.depth_models if depth_model_name(e) == depth_model), depth_model
+        )
     out = {}
-    for choice, name in asdict(settings.model_names()).items():
-        manifest = load_manifest(Path(settings.models_dir) / f"{name}.json")
+    for choice, name in names.items():
+        manifest = load_manifest(depth_manifest_path(settings.models_dir, name))
         digest = hashlib.sha256(manifest.path.read_bytes()).hexdigest()
         out[choice] = {"name": manifest.name, "sha256": digest}
     return out
@@ -108,6 +128,7 @@ def process_one(engine: Engine, settings: Settings, job: Job, path: str, name: s
             UprightOptions(job.model, job.augment, job.refine, job.orientation),
             job.threshold_deg,
             camera_height_m=job.camera_height_m,
+            depth_model=job.depth_model,
         )
         pose = metadata_pose(decoded.metadata.photo_sphere)
         result = engine.run_pipeline(decoded.image, options, pose, decoded.valid)
@@ -159,10 +180,6 @@ def table_row(
     for step in ("decode", "upright", "refine", "align", "depth", "derotate"):
         row[f"{step}_ms"] = (answer.get("timings_ms") or {}).get(step)
     return row
-
-
-def load_engine(settings: Settings) -> Engine:
-    return Engine.load(settings.models_dir, settings.model_names())
 
 
 class PanoramaWorker:
@@ -251,9 +268,10 @@ def run(args: argparse.Namespace) -> int:
         args.orientation,
         None if args.relative else args.camera_height,
         args.glb_columns if args.glb else None,
+        args.depth_model,
     )
     settings = Settings()
-    versions = model_versions(settings)
+    versions = model_versions(settings, args.depth_model)
     manifest = {
         "models": versions,
         "options": asdict(job),
@@ -294,4 +312,5 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--orientation", choices=ORIENTATIONS, default=DEFAULT_ORIENTATION)
     add_metric_options(p)
     add_glb_options(p)
+    add_depth_model_option(p)
     p.set_defaults(func=run)

@@ -69,11 +69,8 @@ class LocalRunner:
 
     def __init__(self, args: argparse.Namespace) -> None:
         self.settings = Settings()
-        self.engine = Engine.load(
-            self.settings.models_dir,
-            self.settings.model_names(),
-            image_threads=0,
-            with_depth=args.command in ("depth", "pipeline"),
+        self.engine = load_engine(
+            self.settings, image_threads=0, with_depth=args.command in ("depth", "pipeline")
         )
 
     def run(self, args: argparse.Namespace, path: Path) -> Iterator[tuple[str, object]]:
@@ -97,7 +94,7 @@ class LocalRunner:
             if aligned is not None:
                 yield "aligned", aligned
         elif args.command == "depth":
-            yield "depth", (self.engine.estimate_depth(image, valid).depth, None)
+            yield "depth", (self.engine.estimate_depth(image, valid, args.depth_model).depth, None)
         else:
             pipeline = PipelineOptions(
                 options,
@@ -105,6 +102,7 @@ class LocalRunner:
                 not args.no_derotate,
                 parse_upright_vector(args.upright),
                 None if args.relative else args.camera_height,
+                args.depth_model,
             )
             result = self.engine.run_pipeline(image, pipeline, pose, valid)
             aligned, notes = aligned_file(
@@ -141,7 +139,8 @@ class RemoteRunner:
             if args.aligned:
                 yield "aligned", self.client.aligned_image(path, **options)
         elif args.command == "depth":
-            yield "depth", (codecs.decode_depth_exr(self.client.depth(path)), None)
+            depth = self.client.depth(path, depth_model=args.depth_model)
+            yield "depth", (codecs.decode_depth_exr(depth), None)
         else:
             result = self.client.pipeline(
                 path,
@@ -150,6 +149,7 @@ class RemoteRunner:
                 upright=args.upright,
                 metric=not args.relative,
                 camera_height_m=args.camera_height,
+                depth_model=args.depth_model,
                 **options,
             )
             aligned_bytes = base64.b64decode(result.aligned_image.data)
@@ -218,6 +218,29 @@ def add_glb_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_depth_model_option(p: argparse.ArgumentParser) -> None:
+    """``--depth-model``: a loaded depth model by name (``UPRIGHT360_DEPTH_MODELS``)."""
+    p.add_argument(
+        "--depth-model",
+        default=None,
+        help="the depth model by name (GET /models; default: the service's default)",
+    )
+
+
+def load_engine(settings: Settings, image_threads: int = 1, with_depth: bool = True) -> Engine:
+    """The engine with the settings' models (depth models and providers among them)."""
+    return Engine.load(
+        settings.models_dir,
+        settings.model_names(),
+        image_threads=image_threads,
+        with_depth=with_depth,
+        depth_views=settings.depth_views,
+        depth_models=settings.depth_models,
+        providers=settings.providers(),
+        perspective=settings.perspective(),
+    )
+
+
 def add_metric_options(p: argparse.ArgumentParser) -> None:
     """``--camera-height`` and ``--relative``: the pipeline's depth in metres from the floor."""
     p.add_argument(
@@ -258,6 +281,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         )
         if name == "upright":
             p.add_argument("--aligned", action="store_true", help="also write the aligned image")
+        else:
+            add_depth_model_option(p)
         if name == "pipeline":
             p.add_argument(
                 "--threshold", type=float, default=DEFAULT_THRESHOLD_DEG, help="psi in degrees"

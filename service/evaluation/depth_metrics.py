@@ -83,3 +83,47 @@ def global_scale(preds: np.ndarray, gts: np.ndarray) -> float:
         valid = (gt > 0) & (pred > 0)
         logs.append(np.log(np.median(gt[valid]) / np.median(pred[valid])))
     return float(np.exp(np.mean(logs)))
+
+
+def seam_ratios(
+    depth: np.ndarray,
+    truth: np.ndarray,
+    near_border: np.ndarray,
+    inside: np.ndarray,
+    edge_step: float = 0.05,
+) -> dict[str, float]:
+    """How a depth made of views (H, 2H) changes across the views' borders against inside
+    them, where the ground truth is smooth (no step of more than ``edge_step`` to a
+    neighbour): ``depth``, the mean magnitude of the gradient of log depth (central
+    differences, columns wrapping) on ``near_border`` pixels over the same on ``inside``
+    pixels; ``relative``, that ratio over the truth's own; ``error``, the same ratio for the
+    gradient of log(depth / truth), where a seam shows most plainly."""
+    valid = (depth > 0) & (truth > 0) & np.isfinite(depth) & np.isfinite(truth)
+    log_p = np.log(np.where(valid, depth, 1.0))
+    log_g = np.log(np.where(valid, truth, 1.0))
+
+    def gradient(x: np.ndarray) -> np.ndarray:
+        dx = (np.roll(x, -1, axis=1) - np.roll(x, 1, axis=1)) / 2.0
+        dy = np.zeros_like(x)
+        dy[1:-1] = (x[2:] - x[:-2]) / 2.0
+        return np.hypot(dx, dy)
+
+    grad_g = gradient(log_g)
+    usable = valid.copy()
+    usable[[0, -1]] = False
+    for axis, shift in ((0, 1), (0, -1), (1, 1), (1, -1)):
+        usable &= np.roll(valid, shift, axis=axis)
+    smooth = usable & (grad_g < np.log1p(edge_step))
+    border, interior = smooth & near_border, smooth & inside
+    if not border.any() or not interior.any():
+        raise ValueError("no smooth pixels near the borders or inside the views")
+    grad_p, grad_e = gradient(log_p), gradient(log_p - log_g)
+
+    def ratio(g: np.ndarray) -> float:
+        return float(g[border].mean() / g[interior].mean())
+
+    return {
+        "depth": ratio(grad_p),
+        "relative": ratio(grad_p) / ratio(grad_g),
+        "error": ratio(grad_e),
+    }

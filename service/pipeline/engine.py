@@ -3,12 +3,13 @@ one typed result with its own timings out.
 
 The HTTP routes, the command line (in-process and batch) and the evaluation commands all call
 it, so they cannot drift. Model choices are the API's names (``vectorup``, ``anglesup``),
-mapped to manifests once, here.
+mapped to manifests once, here; depth models are chosen by name too (``depth_model``): the
+default one and any others loaded (``pipeline.panorama_depth``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -19,12 +20,14 @@ from service.errors import InputError
 from service.geometry import resample, sphere
 from service.inference.axis import DEFAULT_AXIS_MODEL, AxisClassifier
 from service.inference.calibration import ConfidenceCalibration
-from service.inference.depth import DepthEstimator, DepthPrediction
+from service.inference.depth import DepthPrediction
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL, load_manifest
+from service.inference.sessions import CPU, DEFAULT_PROVIDERS, Providers, provider_names
 from service.inference.upright import UprightEstimator
 from service.pipeline.depth import DEFAULT_THRESHOLD_DEG, PipelineResult, run_pipeline
 from service.pipeline.metric import DEFAULT_CAMERA_HEIGHT_M
 from service.pipeline.orientation import DEFAULT_ORIENTATION, centred_on, orientation_prior
+from service.pipeline.panorama_depth import DepthModel, PerspectiveOptions, load_depth_model
 from service.pipeline.photo_sphere import DEFAULT_METADATA_USE, MetadataPose
 from service.pipeline.upright import UprightResult, estimate_upright
 
@@ -58,13 +61,29 @@ class UprightOptions:
 class PipelineOptions:
     """The depth pipeline's options; ``vector``: the caller's up vector (e.g. an IMU's),
     which skips the estimate; ``camera_height_m``: the camera's height above the floor,
-    metres, for depth in metres from the floor (``pipeline.metric``; None: relative depth)."""
+    metres, for depth in metres from the floor (``pipeline.metric``; None: relative depth);
+    ``depth_model``: the name of a loaded depth model (None: the default one)."""
 
     upright: UprightOptions = field(default_factory=UprightOptions)
     threshold_deg: float = DEFAULT_THRESHOLD_DEG
     derotate: bool = True
     vector: np.ndarray | None = None
     camera_height_m: float | None = DEFAULT_CAMERA_HEIGHT_M
+    depth_model: str | None = None
+
+
+def depth_model_name(entry: str) -> str:
+    """The name a depth model is chosen by: its manifest's file name without ``.json``
+    (an entry of the settings is a manifest name in the models folder, or a path)."""
+    return Path(entry).name.removesuffix(".json")
+
+
+def depth_manifest_path(models_dir: str | Path, entry: str) -> Path:
+    """The manifest behind a settings entry: a path to a ``.json`` file, or a name in
+    ``models_dir``."""
+    if entry.endswith(".json"):
+        return Path(entry)
+    return Path(models_dir) / f"{entry}.json"
 
 
 def parse_upright_vector(text: str | None) -> np.ndarray | None:
@@ -80,8 +99,10 @@ def parse_upright_vector(text: str | None) -> np.ndarray | None:
 
 class Engine:
     """Upright estimators by choice name, the AxisUp that decides their axis and sign (needed
-    for the refinement), an optional depth model, the confidence calibration (loaded from
-    ``confidence.json`` beside the models when there is one), and the threads they use.
+    for the refinement), depth models by name (``depth``: the default one, named
+    ``default_depth``; ``depth_models``: others), the confidence calibration (loaded from
+    ``confidence.json`` beside the models when there is one), the execution providers the
+    sessions run on, and the threads they use.
 
     ``image_threads``: threads of one full-size resampling (0: all cores). The engine's two
     helper threads detect a request's line segments while the CNN runs, and run the second half
@@ -92,14 +113,20 @@ class Engine:
         self,
         upright: Mapping[str, UprightEstimator],
         axis: AxisClassifier | None,
-        depth: DepthEstimator | None = None,
+        depth: DepthModel | None = None,
         image_threads: int = 1,
         calibration: ConfidenceCalibration | None = None,
+        depth_models: Mapping[str, DepthModel] | None = None,
+        default_depth: str = "depth",
+        providers: Sequence[str] = DEFAULT_PROVIDERS,
     ) -> None:
         self.upright = dict(upright)
         self.axis = axis
         self.calibration = calibration
         self.depth = depth
+        self.default_depth = default_depth
+        self.depth_models = {**({default_depth: depth} if depth else {}), **(depth_models or {})}
+        self.providers = tuple(providers)
         self.image_threads = image_threads
         # two helper threads for the work inside one request: the line detection's parts, the
         # halves of a batch of CNN views
@@ -115,27 +142,50 @@ class Engine:
         image_threads: int = 1,
         with_depth: bool = True,
         depth_views: int | None = None,
+        depth_models: Sequence[str] = (),
+        providers: Providers = CPU,
+        perspective: PerspectiveOptions | None = None,
     ) -> Engine:
-        """Load every model of ``names`` from ``models_dir``; ``ValueError`` naming the file
-        that is missing or unreadable. Every manifest and model file is checked for presence
-        before any session is made, so a missing one stops a start at once. ``depth_views``:
-        the depth model's test-time views (None: its manifest's)."""
+        """Load every model of ``names`` from ``models_dir``, and the further depth models
+        ``depth_models`` (manifest names in ``models_dir`` or paths, ``depth_manifest_path``);
+        ``ValueError`` naming the file that is missing or unreadable, or the execution
+        provider of ``providers`` that this onnxruntime lacks. Every manifest and model file
+        is checked for presence before any session is made, so a missing one stops a start at
+        once. ``depth_views``: an
+        equirectangular depth model's test-time views (None: its manifest's);
+        ``perspective``: how perspective depth models see a panorama."""
         names = names or ModelNames()
-        wanted = [*UPRIGHT_CHOICES, "axis", *(["depth"] if with_depth else [])]
+        providers = Providers(provider_names(providers.names), providers.options)
+        wanted = [*UPRIGHT_CHOICES, "axis"]
         manifests = {
             choice: load_manifest(Path(models_dir) / f"{getattr(names, choice)}.json")
             for choice in wanted
         }
-        for manifest in manifests.values():
+        entries = [names.depth, *depth_models] if with_depth else []
+        depth_manifests = {}
+        for entry in entries:
+            name = depth_model_name(entry)
+            if name in depth_manifests:
+                raise ValueError(f"two depth models are named {name!r}")
+            depth_manifests[name] = load_manifest(depth_manifest_path(models_dir, entry))
+        for manifest in [*manifests.values(), *depth_manifests.values()]:
             if not manifest.path.is_file():
                 raise ValueError(f"model file not found: {manifest.path}")
-        upright = {c: UprightEstimator(manifests[c], upright_threads) for c in UPRIGHT_CHOICES}
-        axis = AxisClassifier(manifests["axis"], upright_threads)
+        upright = {
+            c: UprightEstimator(manifests[c], upright_threads, providers) for c in UPRIGHT_CHOICES
+        }
+        axis = AxisClassifier(manifests["axis"], upright_threads, providers)
         calibration = ConfidenceCalibration.beside_models(models_dir)
-        depth = None
-        if with_depth:
-            depth = DepthEstimator(manifests["depth"], depth_threads, depth_views)
-        return cls(upright, axis, depth, image_threads, calibration)
+        perspective = perspective or PerspectiveOptions(threads=image_threads)
+        loaded = {
+            name: load_depth_model(manifest, depth_threads, depth_views, perspective, providers)
+            for name, manifest in depth_manifests.items()
+        }
+        default = depth_model_name(names.depth)
+        depth = loaded.pop(default, None)
+        return cls(
+            upright, axis, depth, image_threads, calibration, loaded, default, providers.names
+        )
 
     def estimator(self, choice: str) -> UprightEstimator:
         """The upright estimator behind a choice name; ``ValueError`` for an unknown one."""
@@ -172,10 +222,13 @@ class Engine:
             valid=valid,
         )
 
-    def estimate_depth(self, image: np.ndarray, valid: np.ndarray | None = None) -> DepthPrediction:
-        """Depth of the panorama as given (no alignment), at its own size; ``valid``: the
-        captured pixels of a partial panorama, the depth 0 elsewhere."""
-        prediction = self._depth_model().predict(image, self._helpers)
+    def estimate_depth(
+        self, image: np.ndarray, valid: np.ndarray | None = None, depth_model: str | None = None
+    ) -> DepthPrediction:
+        """Depth of the panorama as given (no alignment), at its own size, by the depth model
+        named ``depth_model`` (None: the default); ``valid``: the captured pixels of a partial
+        panorama, the depth 0 elsewhere."""
+        prediction = self.depth_model(depth_model).predict(image, self._helpers)
         if valid is None:
             return prediction
         return replace(prediction, depth=prediction.depth * valid)
@@ -218,7 +271,7 @@ class Engine:
         the file's (``estimate_upright``, ``upright_source``); ``valid``: the captured pixels
         of a partial panorama, the depth 0 elsewhere."""
         options = options or PipelineOptions()
-        depth_model = self._depth_model()
+        depth_model = self.depth_model(options.depth_model)
         result = None
         v, source = self.upright_source(options.upright, options.vector, pose)
         if v is None:
@@ -236,6 +289,7 @@ class Engine:
             options.camera_height_m,
             source,
             valid,
+            options.depth_model or self.default_depth,
         )
 
     def align(self, image: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -259,30 +313,50 @@ class Engine:
             estimator.estimate(blank)
         if self.axis is not None:
             self.axis.decide(blank)
-        if self.depth is not None:
-            self.depth.predict(blank)
+        for model in self.depth_models.values():
+            model.predict(blank)
 
     def manifests(self) -> dict[str, dict]:
-        """The loaded models' manifests by choice name (and ``depth``, its ``output.views``
-        the views served, which a setting may have changed)."""
+        """The loaded models' manifests by choice name (and ``depth``, the default depth
+        model's, its ``output.views`` the views served, which a setting may have changed);
+        ``depth_models``: every depth model by name with what it is (``describe``: projection,
+        kind, invariance, metric, size, providers) and its manifest; ``execution_providers``:
+        the providers the sessions were asked to run on, in order."""
         out = {name: e.manifest.to_json() for name, e in self.upright.items()}
         if self.axis is not None:
             out["axis"] = self.axis.manifest.to_json()
         if self.depth is not None:
             depth = self.depth.manifest.to_json()
-            out["depth"] = {**depth, "output": {**depth["output"], "views": self.depth.views}}
+            views = self.depth.describe().get("views", 1)
+            out["depth"] = {**depth, "output": {**depth["output"], "views": views}}
+        out["depth_models"] = {
+            name: {
+                **model.describe(),
+                "default": name == self.default_depth,
+                "manifest": model.manifest.to_json(),
+            }
+            for name, model in self.depth_models.items()
+        }
+        out["execution_providers"] = list(self.providers)
         return out
 
-    @property
-    def depth_unit(self) -> str:
-        """The depth model's unit (``DepthEstimator.unit``)."""
-        return self._depth_model().unit
+    def depth_unit(self, depth_model: str | None = None) -> str:
+        """The unit of the depth model named ``depth_model`` (None: the default)."""
+        return self.depth_model(depth_model).unit
+
+    def depth_model(self, name: str | None = None) -> DepthModel:
+        """The depth model named ``name`` (None: the default); ``InputError``
+        (``unknown_depth_model``) for a name not loaded, ``ValueError`` without any."""
+        if not self.depth_models:
+            raise ValueError("this engine was loaded without a depth model")
+        name = self.default_depth if name is None else name
+        if name not in self.depth_models:
+            raise InputError(
+                "unknown_depth_model",
+                f"depth_model must be one of {sorted(self.depth_models)}. Got {name!r}.",
+            )
+        return self.depth_models[name]
 
     def close(self) -> None:
         """End the engine's threads (waits for work in progress)."""
         self._helpers.shutdown(wait=True)
-
-    def _depth_model(self) -> DepthEstimator:
-        if self.depth is None:
-            raise ValueError("this engine was loaded without a depth model")
-        return self.depth

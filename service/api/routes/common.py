@@ -40,6 +40,14 @@ METADATA_QUERY = Query(
 )
 
 
+DEPTH_MODEL_QUERY = Query(
+    None,
+    description="the depth model, by its name in GET /models (depth_models; default: the "
+    "service's default, the bundled model unless configured otherwise)",
+    max_length=200,
+)
+
+
 def timed_decode(data: bytes, limits: DecodeLimits) -> tuple[DecodedImage, float]:
     """``decode_panorama`` and the milliseconds it took."""
     start = time.perf_counter()

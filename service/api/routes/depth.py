@@ -7,7 +7,7 @@ from fastapi.responses import Response
 
 from service.api.resources import API_KEY, ResourcesDep
 from service.api.responses import DEPTH_MEDIA_TYPES, encode_depth
-from service.api.routes.common import ERROR_RESPONSES, timed_decode
+from service.api.routes.common import DEPTH_MODEL_QUERY, ERROR_RESPONSES, timed_decode
 from service.api.uploads import REQUEST_BODY, read_upload
 
 router = APIRouter(dependencies=API_KEY)
@@ -34,17 +34,23 @@ async def depth(
         pattern="^(exr|png16|npy)$",
         description="exr (float32 m, channel Y), png16 (mm) or npy",
     ),
+    depth_model: str | None = DEPTH_MODEL_QUERY,
 ) -> Response:
     """Depth of the panorama as given (no alignment), along the ray, input size; the header
-    ``X-Depth-Unit`` says whether it is metres (the model's manifest says ``metric``)."""
+    ``X-Depth-Unit`` says whether it is metres (the model's manifest says ``metric``),
+    ``X-Depth-Model`` which model answered. A model that needs gravity (an affine one's
+    floor, a perspective one's upright views) takes the panorama as level."""
     data = await read_upload(request, resources.settings.max_upload_bytes)
+    engine = resources.engine
+    name = depth_model or engine.default_depth
+    unit = engine.depth_unit(name)  # an unknown name fails here, before the work
 
     def work() -> Response:
         decoded, _ = timed_decode(data, resources.settings.decode_limits())
-        prediction = resources.engine.estimate_depth(decoded.image, decoded.valid)
-        resources.metrics.record_inference("depth", prediction.inference_ms / 1000)
+        prediction = engine.estimate_depth(decoded.image, decoded.valid, name)
+        resources.metrics.record_inference(name, prediction.inference_ms / 1000)
         body = encode_depth(prediction.depth, depth_format, resources.settings.exr_mantissa_bits)
-        headers = {"X-Depth-Unit": resources.engine.depth_unit}
+        headers = {"X-Depth-Unit": unit, "X-Depth-Model": name}
         if decoded.notes:
             headers["X-Input-Notes"] = "; ".join(decoded.notes)
         return Response(body, media_type=DEPTH_MEDIA_TYPES[depth_format], headers=headers)

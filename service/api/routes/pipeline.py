@@ -21,6 +21,7 @@ from service.api.responses import (
 )
 from service.api.routes.common import (
     AUGMENT_QUERY,
+    DEPTH_MODEL_QUERY,
     ERROR_RESPONSES,
     METADATA_QUERY,
     MODEL_QUERY,
@@ -96,6 +97,7 @@ async def pipeline(
         description="the mesh's quads around the sphere (rows: half as many): at most "
         "2 x columns x columns / 2 triangles",
     ),
+    depth_model: str | None = DEPTH_MODEL_QUERY,
 ) -> Response:
     """Align, estimate depth, and de-rotate it: D = R^-1(f_d(R(I, f_u(I))), f_u(I))."""
     data = await read_upload(request, resources.settings.max_upload_bytes)
@@ -104,12 +106,15 @@ async def pipeline(
     if (ply is not None or glb) and output != "multipart":
         raise InputError("invalid_request", "ply and glb need output=multipart")
     height = settings.camera_height_m if camera_height_m is None else camera_height_m
+    name = depth_model or resources.engine.default_depth
+    resources.engine.depth_model(name)  # an unknown name fails here, before the work
     options = PipelineOptions(
         UprightOptions(model, augment, refine, orientation, metadata),
         psi,
         derotate,
         parse_upright_vector(upright),
         height if metric else None,
+        name,
     )
 
     def work() -> Response:
@@ -118,7 +123,7 @@ async def pipeline(
         result = resources.engine.run_pipeline(decoded.image, options, pose, decoded.valid)
         if result.upright is not None:
             resources.metrics.record_inference(model, result.timings_ms["upright"] / 1000)
-        resources.metrics.record_inference("depth", result.timings_ms["depth"] / 1000)
+        resources.metrics.record_inference(name, result.timings_ms["depth"] / 1000)
         aligned, notes = aligned_file(
             decoded,
             result.aligned_image,
