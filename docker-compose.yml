@@ -3,6 +3,8 @@
 #                                      three replicas on host ports 8000-8002
 # docker compose --profile proxy up --build --scale upright360=3
 #                                      ... and nginx on :8080, least connections over them
+# docker compose --profile gpu up --build upright360-gpu
+#                                      the GPU variant (onnxruntime-gpu, CUDA) on :8000
 # docker compose --profile ray up --build
 #                                      a Ray head and a worker from the project's image, and a
 #                                      job that levels ./archive/in into ./archive/out on them
@@ -51,6 +53,27 @@ services:
     tmpfs:
       - /tmp
     restart: unless-stopped
+
+  upright360-gpu:  # untested here (no GPU): docs/deployment.md
+    profiles: ["gpu"]
+    build:
+      context: .
+      args:
+        ONNXRUNTIME: "onnxruntime-gpu[cuda,cudnn]"
+    image: upright360-gpu:0.1.0
+    ports:
+      - "8000:8000"
+    environment:
+      <<: *settings
+      UPRIGHT360_EXECUTION_PROVIDERS: '["CUDAExecutionProvider", "CPUExecutionProvider"]'
+    deploy:
+      resources:
+        reservations:
+          devices:
+            - {driver: nvidia, count: 1, capabilities: [gpu]}
+    read_only: true
+    tmpfs:
+      - /tmp
 
   proxy:
     profiles: ["proxy"]

@@ -52,7 +52,9 @@ def test_compose_file_names_image_port_healthcheck_and_limits():
 def test_dockerfile_builds_a_wheel_and_ships_only_the_runtime_and_models():
     text = (ROOT / "Dockerfile").read_text()
     build, runtime = text.split("\nFROM ", 2)[1:]
-    assert build.startswith("python:3.11-slim AS build") and "pip wheel" in build
+    assert "\nARG BASE=debian:bookworm-slim\n" in text  # Debian's Python (tests/test_container.py)
+    assert build.startswith("${BASE} AS build") and "pip wheel" in build
+    assert runtime.startswith("${BASE}\n") and "ARG ONNXRUNTIME=onnxruntime" in runtime
     assert "COPY training" not in text and "COPY tests" not in text
     runtime_lines = runtime.splitlines()
     assert "COPY --from=build /wheels /wheels" in runtime and " -e " not in runtime
@@ -73,6 +75,18 @@ def test_compose_profiles_for_a_proxy_and_a_ray_cluster_use_the_projects_image()
         assert services[name]["build"]["args"]["EXTRAS"] == "ray"
     assert "--head" in services["ray-head"]["command"]
     assert "ray-head:6379" in " ".join(services["archive-job"]["command"])
+
+
+def test_the_gpu_variant_is_the_same_image_with_onnxruntime_gpu():
+    """Built and run nowhere here (no GPU): what its compose profile says."""
+    gpu = yaml.safe_load((ROOT / "docker-compose.yml").read_text())["services"]["upright360-gpu"]
+    assert gpu["profiles"] == ["gpu"] and gpu["build"]["args"]["ONNXRUNTIME"].startswith(
+        "onnxruntime-gpu"
+    )
+    providers = json.loads(gpu["environment"]["UPRIGHT360_EXECUTION_PROVIDERS"])
+    assert providers[0] == "CUDAExecutionProvider"
+    assert Settings(execution_providers=providers).execution_providers == providers
+    assert gpu["deploy"]["resources"]["reservations"]["devices"][0]["driver"] == "nvidia"
 
 
 def test_compose_runs_on_a_read_only_root_filesystem():

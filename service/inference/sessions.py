@@ -21,6 +21,7 @@ PROVIDER_ALIASES = {
     "openvino": "OpenVINOExecutionProvider",
 }
 """Short names a setting may use for ONNX Runtime's execution providers."""
+GPU_PROVIDERS = {"CUDAExecutionProvider", "TensorrtExecutionProvider"}
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,8 @@ def create_session(
     if not manifest.path.is_file():
         raise ValueError(f"model file not found: {manifest.path}")
     names = provider_names(providers.names)
+    if GPU_PROVIDERS & set(names) and hasattr(ort, "preload_dlls"):
+        ort.preload_dlls()  # CUDA and cuDNN from the nvidia-* wheels, where pip put them
     options = ort.SessionOptions()
     options.intra_op_num_threads = threads
     options.inter_op_num_threads = 1
