@@ -33,7 +33,7 @@ from service.geometry import resample, sphere
 from service.io import codecs
 from service.synthetic import generate
 from tests.conftest import ROOT
-from tests.server import free_port
+from tests.server import free_port, wait_until_ready
 
 pytestmark = pytest.mark.slow
 
@@ -130,20 +130,15 @@ def served(image) -> Iterator[tuple[str, str]]:
     name = f"upright360-test-{port}"
     podman("run", "-d", "--name", name, *LIMITS, *options, "-p", f"127.0.0.1:{port}:8000", image)
     url = f"http://127.0.0.1:{port}"
+
+    def alive() -> None:
+        state = podman("inspect", name, "--format", "{{.State.Running}}", check=False)
+        if state.stdout.strip() != "true":
+            logs = podman("logs", name, check=False)
+            raise RuntimeError(f"the container stopped:\n{logs.stdout}{logs.stderr}")
+
     try:
-        deadline = time.monotonic() + 180
-        while True:
-            try:
-                if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            if time.monotonic() > deadline:
-                logs = podman("logs", name, check=False)
-                raise RuntimeError(
-                    f"the container did not become ready:\n{logs.stdout}{logs.stderr}"
-                )
-            time.sleep(1)
+        wait_until_ready(url, 180, alive)
         yield url, name
     finally:
         podman("rm", "-f", name, check=False, timeout=120)
