@@ -3,9 +3,12 @@ engine, WebXR or a headset opens.
 
 The mesh is a grid of ``rows`` x ``columns`` quads over the sphere (vertex rows from the
 zenith to the nadir, columns around it, the seam's column doubled so that the texture does
-not wrap across it), each vertex at the depth along its ray, the camera at the origin. A quad
-whose corners are not all valid, or whose depths differ by more than ``MAX_DEPTH_RATIO``, is
-left out: no sheet is stretched between a chair and the wall behind it. The frame is glTF's
+not wrap across it), each vertex at the depth along its ray, the camera at the origin. Its
+triangles leave out the edges where the depth really jumps (``depth_edges``: no sheet is
+stretched between a chair and the wall behind it, while a floor or a ceiling seen at a
+grazing angle stays whole), and a quad that a jump cuts off at one corner keeps the triangle
+of its other three, so that an outline runs along the diagonals instead of stepping round
+whole quads. The frame is glTF's
 (+Y up, +Z forward, +X left: ours x forward, y left, z up map to glTF Z, X, Y, a proper
 rotation), so depth in the gravity-aligned frame stands upright in the scene. The
 panorama is the unlit base colour texture (JPEG, ``KHR_materials_unlit``), double-sided.
@@ -18,11 +21,11 @@ import numpy as np
 import pygltflib
 
 from service.geometry import sphere
+from service.geometry.depth_edges import depth_jumps
 from service.io import codecs, pixels
 
 DEFAULT_COLUMNS = 256  # quads around the sphere; rows are half as many
 MAX_COLUMNS = 2048
-MAX_DEPTH_RATIO = 1.08  # a quad whose far corner is this much farther than its near one is cut
 TEXTURE_WIDTH = 2048  # the texture is at most this wide (area downscale)
 TO_GLTF = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])  # ours -> glTF axes
 UNLIT = "KHR_materials_unlit"
@@ -55,11 +58,7 @@ def mesh_arrays(
     u, v = np.meshgrid(np.linspace(0.0, 1.0, columns + 1), np.linspace(0.0, 1.0, rows + 1))
     index = np.arange((rows + 1) * (columns + 1)).reshape(rows + 1, columns + 1)
     corners = np.stack([index[:-1, :-1], index[:-1, 1:], index[1:, 1:], index[1:, :-1]], -1)
-    quad_depth = d.ravel()[corners]
-    near, far = quad_depth.min(axis=-1), quad_depth.max(axis=-1)
-    keep = (near > 0) & (far <= MAX_DEPTH_RATIO * near)
-    quads = corners[keep]
-    triangles = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    triangles = kept_triangles(corners, *depth_jumps(d[:, :-1]))
     mask = np.zeros(index.size, bool)
     mask[triangles] = True
     used = np.flatnonzero(mask)  # the vertices of kept triangles, in order
@@ -70,6 +69,31 @@ def mesh_arrays(
         uv[used].astype(np.float32),
         remap[triangles].astype(np.uint32),
     )
+
+
+def kept_triangles(corners: np.ndarray, across: np.ndarray, down: np.ndarray) -> np.ndarray:
+    """The triangles (M, 3) of quads whose ``corners`` (R, C, 4: top left, top right, bottom
+    right, bottom left vertex indices) are cut by the jumps ``across`` (R + 1, C: the edge
+    from each vertex to its right, columns wrapping) and ``down`` (R, C + 1 or C): a
+    triangle is kept where none of its two sides along the grid is a jump; each quad is split
+    along the diagonal that keeps more (top left to bottom right where both keep as many)."""
+    columns = corners.shape[1]
+    top, bottom = across[:-1], across[1:]
+    left, right = down[:, :columns], down[:, np.r_[1:columns, 0]]
+    # diagonal top left - bottom right: (0, 1, 2) needs top and right, (0, 2, 3) left, bottom
+    first = np.stack([~top & ~right, ~left & ~bottom], -1)
+    # diagonal top right - bottom left: (0, 1, 3) needs top and left, (1, 2, 3) right, bottom
+    second = np.stack([~top & ~left, ~right & ~bottom], -1)
+    use_second = second.sum(-1) > first.sum(-1)
+    out = []
+    for keep, chosen, order in (
+        (first[..., 0], ~use_second, [0, 1, 2]),
+        (first[..., 1], ~use_second, [0, 2, 3]),
+        (second[..., 0], use_second, [0, 1, 3]),
+        (second[..., 1], use_second, [1, 2, 3]),
+    ):
+        out.append(corners[keep & chosen][:, order])
+    return np.concatenate(out)
 
 
 def encode_glb(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from service.geometry import sphere
+from service.geometry.depth_edges import flying
 
 
 def coloured_points(
@@ -12,10 +13,12 @@ def coloured_points(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Points (N, 3) metres = depth * direction of every ``step``-th pixel with depth > 0,
     turned by the rotation ``frame`` (p -> frame @ p), and their colours (N, 3) from ``rgb``
-    (H, W, 3) uint8."""
+    (H, W, 3) uint8. Points floating between two surfaces where the depth jumps
+    (``depth_edges.flying``, among the pixels kept) are left out: no blur of points between a
+    chair and the wall behind it."""
     directions = sphere.equirect_directions(*depth.shape)[::step, ::step] @ frame.T
     d = depth[::step, ::step]
-    valid = d > 0
+    valid = (d > 0) & ~flying(d)
     return directions[valid] * d[valid][:, None], rgb[::step, ::step][valid]
 
 
