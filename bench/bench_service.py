@@ -12,7 +12,9 @@
 - the depth EXR of that 2048x1024 input (exact, from /depth?format=npy): size and ZIP writing
   time with every mantissa bit and with the service's ``exr_mantissa_bits``, at OpenEXR's
   default zlib level and at the service's ``exr_zip_level``, on the service's ``exr_threads``
-  (``bench_exr`` for the writing itself).
+  (``bench_exr`` for the writing itself);
+- with ``--baseline-checkout``, each p50 against that checkout's server in the same run, and
+  whether both give the same depth (/depth and /pipeline, the largest difference).
 
     python -m bench.bench_service [--requests 20] [--rounds 5] [--image ROOM --outdoor-image HILL]
 
@@ -27,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import base64
 import dataclasses
 import io
 import os
@@ -200,6 +203,25 @@ async def burst(url: str, body: bytes, count: int) -> list[int]:
         return [r.status_code for r in await asyncio.gather(*calls)]
 
 
+def same_depth(url: str, old_url: str, body: bytes) -> str:
+    """Whether two servers give the same depth of ``body``: /depth (npy, exact) and the
+    /pipeline depth EXR, the largest difference of each."""
+    answers = []
+    with httpx.Client(timeout=120) as http:
+        for base in (url, old_url):
+            files = {"image": ("p.jpg", body)}
+            exact = np.load(io.BytesIO(http.post(f"{base}/depth?format=npy", files=files).content))
+            answer = http.post(f"{base}/pipeline", files=files).raise_for_status().json()
+            exr = codecs.decode_depth_exr(base64.b64decode(answer["depth"]["data"]))
+            answers.append((exact, exr))
+    (new_depth, new_exr), (old_depth, old_exr) = answers
+    return (
+        f"the same depth as the baseline: /depth largest difference "
+        f"{np.abs(new_depth - old_depth).max():.3g}, /pipeline "
+        f"{np.abs(new_exr - old_exr).max():.3g} (relative units)"
+    )
+
+
 def exr_costs(
     depth: np.ndarray, bits: int, zip_level: int, repeats: int = 10
 ) -> tuple[float, float]:
@@ -288,6 +310,7 @@ def main() -> None:
                         f"baseline {label}, in turn: p50 {old_p50:7.1f} ms; this checkout "
                         f"{new_p50 / old_p50:.2f}x it ({new_p50 - old_p50:+.1f} ms)"
                     )
+                print(same_depth(url, old_url, body))
         rounds: dict[int, list[tuple[float, ...]]] = {1: [], 4: []}
         for _ in range(args.rounds):  # alternating, so that a drift of the machine hits both
             for clients, measured in rounds.items():
