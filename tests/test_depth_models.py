@@ -19,7 +19,12 @@ from service.inference.manifest import depth_output, load_manifest
 from service.inference.sessions import PROVIDER_ALIASES, provider_names
 from service.io import pixels
 from service.pipeline.engine import Engine, PipelineOptions
-from service.pipeline.panorama_depth import AffinePanorama, PerspectiveDepth, load_depth_model
+from service.pipeline.panorama_depth import (
+    AffinePanorama,
+    PerspectiveDepth,
+    PerspectiveOptions,
+    load_depth_model,
+)
 from service.synthetic import generate
 from tests.conftest import MODELS
 from tests.oracle_models import decode_depth, encode_depth, oracle_model
@@ -144,6 +149,20 @@ def test_each_manifest_kind_becomes_its_adapter(tmp_path):
     assert perspective.describe()["views"] == 20
     with pytest.raises(ValueError, match="affine output's shift"):
         DepthEstimator(affine).predict_model_size(np.zeros((32, 64, 3), np.uint8))
+
+
+def test_the_depth_settings_are_read_from_the_environment(monkeypatch):
+    monkeypatch.setenv("UPRIGHT360_PERSPECTIVE_VIEWS", "6")
+    monkeypatch.setenv("UPRIGHT360_PERSPECTIVE_FOV_DEG", "100")
+    monkeypatch.setenv("UPRIGHT360_DEPTH_MODELS", '["/models/a.json", "b"]')
+    monkeypatch.setenv("UPRIGHT360_EXECUTION_PROVIDERS", '["cpu"]')
+    settings = Settings()
+    assert settings.perspective() == PerspectiveOptions(6, 100.0, 384, 1024, 1)
+    assert settings.depth_models == ["/models/a.json", "b"]
+    assert provider_names(settings.providers().names) == ("CPUExecutionProvider",)
+    monkeypatch.setenv("UPRIGHT360_PERSPECTIVE_VIEWS", "7")
+    with pytest.raises(ValueError, match="perspective_views must be one of"):
+        Settings()
 
 
 def test_providers_are_named_as_onnx_runtime_or_by_their_short_names():

@@ -6,11 +6,11 @@ Nothing else in the project reads environment variables.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
 
-from pydantic import AliasChoices, Field, SecretStr
+from pydantic import AliasChoices, Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from service.geometry.view_sets import VIEW_COUNTS
 from service.inference.axis import DEFAULT_AXIS_MODEL
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
 from service.inference.sessions import DEFAULT_PROVIDERS, Providers
@@ -55,7 +55,7 @@ class Settings(BaseSettings):
         description="options of each execution provider by its ONNX Runtime name, e.g. "
         '{"CUDAExecutionProvider": {"device_id": "1"}}',
     )
-    perspective_views: Literal[6, 20, 80] = Field(
+    perspective_views: int = Field(
         20,
         description="views a perspective depth model sees of a panorama: 6 (a cube with "
         "overlap), 20 (icosahedral tangent images) or 80 (the icosahedron subdivided once)",
@@ -158,6 +158,13 @@ class Settings(BaseSettings):
         validation_alias=AliasChoices("PROMETHEUS_MULTIPROC_DIR"),
         description="set by 'upright360 serve --workers N': where the workers' metrics meet",
     )
+
+    @field_validator("perspective_views")
+    @classmethod
+    def _a_view_set(cls, views: int) -> int:
+        if views not in VIEW_COUNTS:
+            raise ValueError(f"perspective_views must be one of {VIEW_COUNTS}")
+        return views
 
     def providers(self) -> Providers:
         """The execution providers of every model, with their options."""

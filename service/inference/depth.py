@@ -70,11 +70,16 @@ class RawDepth:
 
 
 def output_planes(output: np.ndarray, count: int) -> np.ndarray:
-    """A model output of shape (N, 1, h, w), (N, h, w) or (N, h, w, 1) as (N, h, w) float32."""
+    """A model output of shape (N, 1, h, w), (N, h, w) or (N, h, w, 1) as (N, h, w) float32;
+    ``ValueError`` for any other (several maps per image cannot be one depth)."""
     planes = np.asarray(output, np.float32)
-    if planes.ndim == 4:
-        planes = planes[:, 0] if planes.shape[1] == 1 else planes[..., 0]
-    return planes.reshape(count, *planes.shape[-2:])
+    if planes.ndim == 4 and planes.shape[1] == 1:
+        planes = planes[:, 0]
+    elif planes.ndim == 4 and planes.shape[3] == 1:
+        planes = planes[..., 0]
+    if planes.ndim != 3 or len(planes) != count:
+        raise ValueError(f"a depth output must be one map per image. Got shape {output.shape}.")
+    return planes
 
 
 class DepthSession:
