@@ -116,11 +116,26 @@ class XmpProperties:
 def read_packet(packet: bytes) -> XmpProperties:
     """The GPano properties of an XMP packet; ``XmpError`` for one that is malformed, over
     ``MAX_XMP_BYTES`` or declares a DTD."""
+    wanted = {(GPANO_NS, local) for local in _PROPERTIES} | {(XMP_NOTE_NS, "HasExtendedXMP")}
+    values = read_values(packet, wanted)
+    found: dict[str, object] = {}
+    for (namespace, local), texts in values.items():
+        if namespace == GPANO_NS:
+            field_name, kind = _PROPERTIES[local]
+            for text in texts:  # each is checked; the last one counts
+                found[field_name] = _value(text, kind)
+    guid = values.get((XMP_NOTE_NS, "HasExtendedXMP"))
+    return XmpProperties(found, guid[0].strip()[:32] if guid else None)
+
+
+def read_values(packet: bytes, wanted: set[tuple[str, str]]) -> dict[tuple[str, str], list[str]]:
+    """The texts of the ``wanted`` properties (namespace, local name) of an XMP packet, each
+    written as an attribute of any element or as an element of its own, in document order;
+    ``XmpError`` for a packet that is malformed, over ``MAX_XMP_BYTES`` or declares a DTD."""
     if len(packet) > MAX_XMP_BYTES:
         raise XmpError(f"XMP packet of {len(packet)} bytes, over {MAX_XMP_BYTES}")
-    found: dict[str, object] = {}
-    guid: list[str] = []
-    open_property: list[str | None] = []
+    found: dict[tuple[str, str], list[str]] = {}
+    open_property: list[tuple[str, str] | None] = []
     text: list[str] = []
 
     def refuse(*_args: object) -> None:
@@ -129,20 +144,16 @@ def read_packet(packet: bytes) -> XmpProperties:
     def start(name: str, attributes: dict[str, str]) -> None:
         for key, value in attributes.items():
             namespace, _, local = key.rpartition(_SEPARATOR)
-            if namespace == GPANO_NS and local in _PROPERTIES:
-                field_name, kind = _PROPERTIES[local]
-                found[field_name] = _value(value, kind)
-            elif namespace == XMP_NOTE_NS and local == "HasExtendedXMP":
-                guid.append(value.strip()[:32])
+            if (namespace, local) in wanted:
+                found.setdefault((namespace, local), []).append(value)
         namespace, _, local = name.rpartition(_SEPARATOR)
-        open_property.append(local if namespace == GPANO_NS and local in _PROPERTIES else None)
+        open_property.append((namespace, local) if (namespace, local) in wanted else None)
         text.clear()
 
     def end(_name: str) -> None:
-        local = open_property.pop()
-        if local is not None:
-            field_name, kind = _PROPERTIES[local]
-            found[field_name] = _value("".join(text), kind)
+        key = open_property.pop()
+        if key is not None:
+            found.setdefault(key, []).append("".join(text))
         text.clear()
 
     parser = xml.parsers.expat.ParserCreate(namespace_separator=_SEPARATOR)
@@ -158,7 +169,7 @@ def read_packet(packet: bytes) -> XmpProperties:
         parser.Parse(packet, True)
     except xml.parsers.expat.ExpatError as exc:
         raise XmpError(f"malformed XMP: {exc}") from exc
-    return XmpProperties(found, guid[0] if guid else None)
+    return found
 
 
 def photo_sphere(properties: dict[str, object]) -> PhotoSphere | None:
@@ -179,7 +190,7 @@ def _format(value: object) -> str:
 def write_packet(sphere: PhotoSphere) -> bytes:
     """An XMP packet (UTF-8) holding the set properties of ``sphere`` as GPano attributes."""
     attributes = "".join(
-        f'\n   GPano:{_BY_FIELD[f.name][0]}="{_escape(_format(getattr(sphere, f.name)))}"'
+        f'\n   GPano:{_BY_FIELD[f.name][0]}="{escape(_format(getattr(sphere, f.name)))}"'
         for f in fields(sphere)
         if getattr(sphere, f.name) is not None
     )
@@ -194,5 +205,6 @@ def write_packet(sphere: PhotoSphere) -> bytes:
     ).encode()
 
 
-def _escape(text: str) -> str:
+def escape(text: str) -> str:
+    """``text`` escaped for an XML attribute or element."""
     return text.replace("&", "&amp;").replace('"', "&quot;").replace("<", "&lt;")
