@@ -13,6 +13,7 @@ import math
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from typing import Literal
 
 import cv2
@@ -278,6 +279,52 @@ def rotate(
     if image.dtype == np.float32 and interpolation in ("bicubic", "lanczos"):
         np.clip(out, image.min(), image.max(), out=out)
     return out
+
+
+@dataclass(frozen=True)
+class RotationMaps:
+    """The source maps of out(d) = I(R^T d) for sources of one size, made once and applied to
+    any number of them (``rotation_maps``): the frames of a video, whose rotation changes
+    little from one frame to the next, or the planes of one frame that share a size."""
+
+    maps: tuple[np.ndarray, np.ndarray | None]
+    in_hw: tuple[int, int]
+    pad: int
+    flag: int
+
+    def apply(self, image: np.ndarray) -> np.ndarray:
+        """``image`` (H, W) or (H, W, C), uint8, uint16 or float32, of the maps' source size,
+        rotated; ``ValueError`` for another size."""
+        if image.shape[:2] != self.in_hw:
+            raise ValueError(f"these maps rotate {self.in_hw} images. Got {image.shape[:2]}.")
+        return remap(pad_for_sampling(image, self.pad), self.maps, self.flag)
+
+
+def rotation_maps(
+    rotation: np.ndarray,
+    in_hw: tuple[int, int],
+    interpolation: Interpolation = "bilinear",
+    threads: int = 1,
+) -> RotationMaps:
+    """The maps that rotate sources of ``in_hw`` (rows, columns) by ``rotation`` at their own
+    size, as ``rotate`` does. The grid of longitudes and latitudes need not be 2:1: a chroma
+    plane subsampled in longitude only (4:2:2) is rotated as the sphere it samples. The maps
+    are OpenCV's fixed-point ones (1/32 pixel, what ``rotate`` uses for integer images) where
+    the size allows."""
+    height, width = int(in_hw[0]), int(in_hw[1])
+    if height < 2 or width < 2 or width % 2:
+        raise ValueError(f"a source needs H, W >= 2 and W even. Got {width}x{height} (WxH).")
+    flag = interpolation_flag(interpolation)
+    pad = KERNEL_REACH[interpolation]
+    map_u, map_v = sampling_map(
+        check_rotation(rotation), (height, width), (height, width), pad, threads
+    )
+    maps: tuple[np.ndarray, np.ndarray | None] = (map_u, map_v)
+    if max(height, width) + 2 * pad < _INT16_LIMIT:
+        maps = cv2.convertMaps(
+            map_u, map_v, cv2.CV_16SC2, nninterpolation=flag == cv2.INTER_NEAREST
+        )
+    return RotationMaps(maps, (height, width), pad, flag)
 
 
 def rotate_depth(

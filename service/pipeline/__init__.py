@@ -2,7 +2,8 @@
 points) and its prior over the camera's pose (``orientation``), the rotation-aware depth
 pipeline (``depth``) with its metric scale from the floor (``metric``), a file's Photo
 Sphere pose and the metadata written on outputs (``photo_sphere``), and the ``engine`` that
-the API, the CLI and the evaluation call.
+the API, the CLI and the evaluation call; for video, the up vector in time (``up_track``) and
+the levelling of a whole file, frame by frame (``video``).
 
 May import ``service.inference``, ``service.geometry``, ``service.io`` and ``service.errors``;
 knows nothing of HTTP.
