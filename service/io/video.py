@@ -224,7 +224,7 @@ class VideoReader:
                     count += 1
                     self._check(frame, count)
                     yield "video", frame
-        except (av.error.InvalidDataError, av.error.EOFError, av.error.ValueError) as exc:
+        except av.FFmpegError as exc:
             raise InputError(
                 "corrupt_video", f"the video cannot be decoded after frame {count}: {exc}"
             ) from exc
