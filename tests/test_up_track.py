@@ -65,9 +65,9 @@ def test_a_glitch_is_bridged_and_the_chain_follows_the_motion(rooms):
     assert (moved.segments == 0).all() and moved.tracked.all()
     assert np.flatnonzero(moved.skipped).tolist() == [5]
     errors = [sphere.angular_error_deg(moved.rotations[t] @ up[0], up[t]) for t in range(12)]
-    # G_t v_0 is the true up vector of frame t (128 rows: 1.4 degrees a pixel); the glitch's
-    # rotation is bridged over, off by the wobble's curvature over two frames
-    assert max(errors[:5] + errors[6:]) < 0.4 and errors[5] < 0.8
+    # G_t v_0 is the true up vector of frame t (128 rows: 1.4 degrees a pixel), the glitch's
+    # too: bridged along the motion's curve (a geodesic between its neighbours is 0.3 off)
+    assert max(errors) < 0.4 and abs(errors[5] - (errors[4] + errors[6]) / 2) < 0.1
 
 
 def test_a_cut_starts_a_new_segment_and_blank_frames_are_untracked(rooms):

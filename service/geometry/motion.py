@@ -65,14 +65,18 @@ def rotation_log(rotation: np.ndarray) -> np.ndarray:
     return column / np.linalg.norm(column) * angle
 
 
+def rotation_exp(vector: np.ndarray) -> np.ndarray:
+    """The rotation of a rotation vector (axis times angle in radians): ``rotation_log``'s
+    inverse."""
+    angle = float(np.linalg.norm(vector))
+    return np.eye(3) if angle < 1e-12 else sphere.axis_angle_matrix(vector, angle)
+
+
 def interpolate_rotation(start: np.ndarray, end: np.ndarray, t: float) -> np.ndarray:
     """The rotation a share ``t`` of the way from ``start`` to ``end`` along the geodesic of
     rotations (t = 0: ``start``, 1: ``end``)."""
     relative = rotation_log(np.asarray(end, float) @ np.asarray(start, float).T)
-    angle = float(np.linalg.norm(relative))
-    if angle < 1e-12:
-        return np.asarray(start, float).copy()
-    return sphere.axis_angle_matrix(relative, t * angle) @ start
+    return rotation_exp(t * relative) @ start
 
 
 def slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray | float) -> np.ndarray:

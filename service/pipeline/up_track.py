@@ -172,15 +172,33 @@ class MotionChain:
         assert anchor is not None
         start = self._rotations[anchor.frame]
         rotation = found.rotation @ start
-        for frame in range(anchor.frame + 1, t):  # bridged over
-            share = (frame - anchor.frame) / (t - anchor.frame)
-            self._rotations[frame] = motion.interpolate_rotation(start, rotation, share)
-            self._lengths[self._chains[frame]] -= 1
-            self._chains[frame] = anchor.chain
-            self._skipped[frame] = True
+        self._bridge(anchor, rotation, t)
         self._append(rotation, anchor.chain)
         self._anchor = _Link(t, padded, self.tracker.features(padded), anchor.chain)
         self._recent = None
+
+    def _bridge(self, anchor: _Link, rotation: np.ndarray, t: int) -> None:
+        """The frames between the ``anchor`` and frame ``t`` (of chained ``rotation``),
+        skipped: their rotations on the quadratic through the frame before the anchor, the
+        anchor and frame t (in rotation vectors about the anchor's), or on the geodesic
+        where the anchor has no frame before it."""
+        start, steps = self._rotations[anchor.frame], t - anchor.frame
+        ahead = motion.rotation_log(rotation @ start.T)
+        before = anchor.frame - 1
+        back = None
+        if before >= 0 and self._chains[before] == anchor.chain:
+            back = motion.rotation_log(self._rotations[before] @ start.T)
+        for frame in range(anchor.frame + 1, t):
+            s = frame - anchor.frame
+            if back is None:
+                vector = ahead * s / steps
+            else:  # r(s) = a s + b s^2 with r(-1) = back, r(steps) = ahead
+                b = (ahead + back * steps) / (steps * (steps + 1))
+                vector = (b - back) * s + b * s * s
+            self._rotations[frame] = motion.rotation_exp(vector) @ start
+            self._lengths[self._chains[frame]] -= 1
+            self._chains[frame] = anchor.chain
+            self._skipped[frame] = True
 
     def _join_recent(self, t: int, padded: np.ndarray) -> str:
         recent = self._recent
