@@ -26,6 +26,7 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(tmp_path):
         "UPRIGHT360_MODELS_DIR": str(MODELS),
         "UPRIGHT360_MAX_UPLOAD_BYTES": "2000000",
         "UPRIGHT360_API_KEY": KEY,
+        "UPRIGHT360_JOB_DIR": str(tmp_path / "jobs"),
     }
     report = tmp_path / "schemathesis.json"
     with running_server(env) as (url, _):
@@ -64,6 +65,6 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(tmp_path):
         )
     summary = json.loads(report.read_text())
     assert summary["test_cases"]["generated"] >= 1000, summary["test_cases"]
-    assert summary["operations"]["tested"] == 7
+    assert summary["operations"]["tested"] == 13
     assert not summary["failures"] and not summary["errors"], run.stdout[-3000:]
     assert run.returncode == 0, run.stdout[-3000:]

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from service.errors import InputError
-from service.io import mp4, spherical, video
+from service.io import spherical, video
 from service.io.video import EncodeOptions, VideoLimits, VideoReader, VideoWriter
+from tests.hostile_video import zero_frames
 from tests.test_mp4 import ffprobe_streams, packets, sound
 
 LIMITS = VideoLimits()
@@ -161,18 +162,6 @@ def test_hostile_and_odd_files_get_their_codes(tmp_path, clip):
         with pytest.raises(InputError) as caught:
             video.probe(path, LIMITS)
         assert caught.value.code == code, path.name
-
-
-def zero_frames(source: Path, target: Path) -> Path:
-    """``source`` with its video track's sample tables emptied: a track without frames."""
-    moov = mp4.read_moov(source)
-    stbl = mp4.video_track(moov).path("mdia", "minf", "stbl")
-    empty = {"stts": 8, "stss": 8, "ctts": 8, "stsc": 8, "stsz": 12, "stco": 8}
-    for box in stbl.children:
-        if box.type in empty:
-            box.data = bytes(empty[box.type])
-    mp4.write_moov(source, target, moov)
-    return target
 
 
 def test_a_file_cut_inside_its_media_fails_while_decoding(tmp_path):

@@ -9,14 +9,17 @@ Errors come back as ``ApiClientError`` with the server's status, code and messag
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import httpx
 
-from service.api.schemas import PipelineResponse, UprightResponse
+from service.api.schemas import JobResponse, PipelineResponse, UprightResponse
 
 ImageInput = str | Path | bytes
+JOB_FILES = {"video": "video", "track.csv": "track.csv", "track.json": "track.json"}
 
 
 class ApiClientError(Exception):
@@ -94,6 +97,55 @@ class UprightClient:
     def get(self, path: str) -> httpx.Response:
         """GET a plain endpoint (/healthz, /readyz, /metrics, /models), checked."""
         return _check(self._http.get(path))
+
+    def submit_video(
+        self, video: str | Path, track: str | Path | None = None, **options: Any
+    ) -> JobResponse:
+        """POST /video: the file streamed from disk, with a known ``track`` (CSV) if given;
+        the job, queued. Options: orientation, codec, crf, preset, key_interval."""
+        with open(video, "rb") as handle:
+            files: dict[str, Any] = {"video": (Path(video).name, handle)}
+            if track is not None:
+                files["track"] = (Path(track).name, Path(track).read_bytes())
+            response = self._http.post("/video", files=files, params=_params(options))
+        return JobResponse.model_validate(_check(response).json())
+
+    def job(self, job_id: str) -> JobResponse:
+        """GET /jobs/{id}."""
+        return JobResponse.model_validate(_check(self._http.get(f"/jobs/{job_id}")).json())
+
+    def wait(
+        self,
+        job_id: str,
+        poll_s: float = 1.0,
+        on_progress: Callable[[JobResponse], None] | None = None,
+    ) -> JobResponse:
+        """Poll a job until it is no longer queued or running; ``on_progress`` sees each
+        answer."""
+        while True:
+            job = self.job(job_id)
+            if on_progress is not None:
+                on_progress(job)
+            if job.state not in ("queued", "running"):
+                return job
+            time.sleep(poll_s)
+
+    def download(self, job_id: str, what: str, target: str | Path) -> Path:
+        """A done job's ``video``, ``track.csv`` or ``track.json``, streamed into ``target``."""
+        if what not in JOB_FILES:
+            raise ValueError(f"what must be one of {sorted(JOB_FILES)}. Got {what!r}.")
+        with self._http.stream("GET", f"/jobs/{job_id}/{JOB_FILES[what]}") as response:
+            if not response.is_success:
+                response.read()
+                _check(response)
+            with open(target, "wb") as out:
+                for block in response.iter_bytes(1 << 20):
+                    out.write(block)
+        return Path(target)
+
+    def delete_job(self, job_id: str) -> JobResponse:
+        """DELETE /jobs/{id}: cancel it if it runs, delete its files."""
+        return JobResponse.model_validate(_check(self._http.delete(f"/jobs/{job_id}")).json())
 
 
 class AsyncUprightClient:

@@ -10,6 +10,7 @@ from fastapi import Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException
+from starlette.routing import Match
 
 from service.errors import InputError
 
@@ -24,6 +25,15 @@ INPUT_STATUS = {
     "invalid_upright": 422,
     "invalid_cropped_area": 422,
     "invalid_request": 422,
+    "corrupt_video": 422,
+    "no_video": 422,
+    "empty_video": 422,
+    "video_too_large": 413,
+    "video_too_long": 413,
+    "video_too_small": 422,
+    "unsupported_projection": 422,
+    "unsupported_audio": 422,
+    "invalid_track": 422,
 }
 
 
@@ -60,13 +70,23 @@ async def validation_error_handler(_: Request, exc: Exception) -> JSONResponse:
     return JSONResponse(error_body("invalid_request", details or "invalid request"), 422)
 
 
-async def http_error_handler(_: Request, exc: Exception) -> JSONResponse:
-    """Starlette's own answers (404 unknown path, 405 wrong method) in the error body."""
+async def http_error_handler(request: Request, exc: Exception) -> JSONResponse:
+    """Starlette's own answers (404 unknown path, 405 wrong method) in the error body; a 405's
+    ``Allow`` lists the methods of every route of the path (Starlette names the first's)."""
     assert isinstance(exc, HTTPException)
     code = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "http_error")
-    return JSONResponse(
-        error_body(code, str(exc.detail)), exc.status_code, headers=getattr(exc, "headers", None)
-    )
+    headers = getattr(exc, "headers", None)
+    if exc.status_code == 405:
+        methods = [
+            method
+            for method in ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE")
+            if any(
+                route.matches({**request.scope, "method": method})[0] == Match.FULL
+                for route in request.app.router.routes
+            )
+        ]
+        headers = {**(headers or {}), "Allow": ", ".join(methods)}
+    return JSONResponse(error_body(code, str(exc.detail)), exc.status_code, headers=headers)
 
 
 async def unexpected_error_handler(_: Request, exc: Exception) -> JSONResponse:

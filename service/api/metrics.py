@@ -1,5 +1,5 @@
 """Prometheus metrics (``prometheus_client``): request counts and latencies, inference time
-per model, requests refused with 503.
+per model, requests refused with 503, video jobs ended and their frames and seconds.
 
 With several worker processes (``upright360 serve --workers N``) the serve command points
 ``PROMETHEUS_MULTIPROC_DIR`` at a fresh folder before the workers start; each worker then
@@ -54,6 +54,21 @@ class Metrics:
             "Requests refused with 503 (queue full).",
             registry=self.registry,
         )
+        self.video_jobs = Counter(
+            "upright360_video_jobs",
+            "Video jobs ended, by state (done, failed, cancelled).",
+            ["state"],
+            registry=self.registry,
+        )
+        self.video_frames = Counter(
+            "upright360_video_frames", "Video frames levelled.", registry=self.registry
+        )
+        self.video_seconds = Histogram(
+            "upright360_video_job_seconds",
+            "Seconds a video job took from its start in a worker.",
+            buckets=(1.0, 5.0, 15.0, 60.0, 300.0, 900.0, 3600.0),
+            registry=self.registry,
+        )
 
     def record_request(self, path: str, status: int, seconds: float) -> None:
         self.requests.labels(path, str(status)).inc()
@@ -63,6 +78,11 @@ class Metrics:
 
     def record_inference(self, model: str, seconds: float) -> None:
         self.inference.labels(model).observe(seconds)
+
+    def record_video_job(self, state: str, frames: int, seconds: float) -> None:
+        self.video_jobs.labels(state).inc()
+        self.video_frames.inc(frames)
+        self.video_seconds.observe(seconds)
 
     def render(self) -> str:
         """The Prometheus text exposition format, summed over every worker process."""

@@ -12,6 +12,7 @@ from fastapi import Depends, Request, Security
 from fastapi.security import APIKeyHeader
 
 from service.api.errors import ApiError
+from service.api.jobs import VideoJobs
 from service.api.metrics import Metrics
 from service.api.pool import InferencePool
 from service.api.settings import Settings
@@ -22,16 +23,18 @@ from service.pipeline.engine import Engine
 
 @dataclass
 class Resources:
-    """The settings, the engine (models and their threads), the bounded inference pool and
-    the metrics."""
+    """The settings, the engine (models and their threads), the bounded inference pool, the
+    metrics and the video jobs (their store and worker processes)."""
 
     settings: Settings
     engine: Engine
     pool: InferencePool
     metrics: Metrics
+    jobs: VideoJobs
 
     def close(self) -> None:
-        """End the pool's and the engine's threads."""
+        """End the video workers, the pool's and the engine's threads."""
+        self.jobs.close()
         self.pool.shutdown()
         self.engine.close()
 
@@ -54,7 +57,11 @@ def load_resources(settings: Settings, metrics: Metrics) -> Resources:
     cv2.setNumThreads(resample.resolve_threads(settings.image_threads))  # OpenCV's, per call
     engine.warm_up()
     pool = InferencePool(settings.inference_workers, settings.max_queue, settings.retry_after_s)
-    return Resources(settings, engine, pool, metrics)
+    try:
+        jobs = VideoJobs(settings, metrics)
+    except OSError as exc:
+        raise RuntimeError(f"upright360 cannot start: job_dir {settings.job_dir}: {exc}") from exc
+    return Resources(settings, engine, pool, metrics, jobs)
 
 
 def get_resources(request: Request) -> Resources:

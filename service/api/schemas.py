@@ -6,6 +6,7 @@ from typing import Literal
 
 from pydantic import BaseModel, Field
 
+from service.io.video import ENCODERS, PRESETS
 from service.io.xmp import PhotoSphere
 
 ModelChoice = Literal["vectorup", "anglesup"]
@@ -171,4 +172,118 @@ class PipelineResponse(UprightResponse):
     )
     scale_reason: str | None = Field(
         description="why the depth stayed relative, or why the room height is implausible"
+    )
+
+
+JobState = Literal["queued", "running", "done", "failed", "cancelled"]
+VideoCodec = Literal[tuple(ENCODERS)]  # h264, h265
+VideoPreset = Literal[PRESETS]  # the encoders' presets, fastest first
+
+
+class JobError(BaseModel):
+    """Why a job failed: the code and message an HTTP error would carry, and its status."""
+
+    code: str = Field(description="stable machine-readable code, e.g. 'corrupt_video'")
+    message: str
+    status: int = Field(description="the HTTP status this error has elsewhere: 4xx for inputs")
+
+
+class AudioStreamInfo(BaseModel):
+    index: int
+    codec: str
+    sample_rate: int
+    channels: int
+
+
+class SphericalInfo(BaseModel):
+    """The input's spherical video metadata (Spherical Video V2, or V1's XMP)."""
+
+    version: Literal["v1", "v2"]
+    projection: str
+    stereo: str
+    yaw_deg: float = Field(description="the projection's pose (V2 prhd), degrees")
+    pitch_deg: float
+    roll_deg: float
+    software: str | None
+
+
+class VideoInputInfo(BaseModel):
+    """The uploaded video as its header describes it, and what the service changed."""
+
+    container: str = Field(description="mp4, matroska, mpegts or avi")
+    codec: str
+    width: int
+    height: int
+    pixel_format: str
+    frame_rate: float = Field(description="frames per second (the stream's average)")
+    frames: int = Field(description="declared by the header (or estimated from its duration)")
+    duration_s: float
+    audio: list[AudioStreamInfo] = Field(description="copied packet for packet into the output")
+    spherical: SphericalInfo | None = Field(
+        description="null where the file has none (2:1 frames are then taken as equirectangular)"
+    )
+    notes: list[str] = Field(description="what the output does not carry over, or assumes")
+
+
+class LargestCorrection(BaseModel):
+    frame: int
+    time_s: float
+    tilt_deg: float = Field(description="the largest tilt levelled, degrees")
+
+
+class VideoSummary(BaseModel):
+    """The job's figures: the frames, key frames and their answers, the motion."""
+
+    frames: int
+    levelled_frames: int = Field(description="frames rotated (the others left as they are)")
+    key_frames: int = Field(description="frames the upright estimate ran on")
+    answers_used: int = Field(description="key-frame answers that weigh in the track")
+    abstained: int = Field(description="answers that abstained (weight 0)")
+    flipped_suspect: int
+    rejected: int = Field(
+        description="answers not abstaining but left out: over 10 degrees from the track, or "
+        "on a frame bridged over"
+    )
+    segments: int = Field(description="runs of frames chained by the motion, and cuts between")
+    untracked_frames: int = Field(description="frames the motion could not chain")
+    skipped_frames: int = Field(description="frames bridged over (replaced, blank, glitched)")
+    median_tilt_deg: float | None
+    largest_correction: LargestCorrection | None
+    source: Literal["image", "request"] = Field(
+        description="image: estimated; request: the caller's track"
+    )
+
+
+class VideoOutputInfo(BaseModel):
+    codec: VideoCodec
+    crf: int = Field(description="the constant rate factor (lower is better; 0 lossless)")
+    preset: str
+    pixel_format: str
+    bytes: int
+
+
+class JobResponse(BaseModel):
+    """A video job: where it stands, and once done its figures and downloads."""
+
+    id: str
+    state: JobState
+    phase: Literal["queued", "analysing", "levelling", "finished"]
+    progress: float = Field(description="0..1 of the whole job")
+    frames_done: int = Field(description="frames of the phase done")
+    frames_total: int
+    created_at: str = Field(description="ISO 8601, UTC")
+    started_at: str | None
+    finished_at: str | None
+    expires_at: str | None = Field(description="when a finished job's files are deleted")
+    options: dict[str, str | int | None]
+    input: VideoInputInfo | None
+    summary: VideoSummary | None
+    output: VideoOutputInfo | None
+    timings_s: dict[str, float] = Field(
+        description="analyse (with estimate, the estimates' own share), level, total"
+    )
+    eta_s: float | None = Field(description="seconds left, from the progress so far")
+    error: JobError | None
+    links: dict[str, str] = Field(
+        description="self; once done: video (the levelled MP4), track_csv, track_json"
     )

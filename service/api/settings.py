@@ -5,6 +5,7 @@ Nothing else in the project reads environment variables.
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 from pydantic import AliasChoices, Field, SecretStr
@@ -13,6 +14,7 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from service.inference.axis import DEFAULT_AXIS_MODEL
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
 from service.io.decode import DecodeLimits
+from service.io.video import DEFAULT_PRESET, ENCODERS, PRESETS, VideoLimits
 from service.pipeline.depth import DEFAULT_THRESHOLD_DEG
 from service.pipeline.engine import ModelNames
 from service.pipeline.metric import DEFAULT_CAMERA_HEIGHT_M
@@ -105,6 +107,50 @@ class Settings(BaseSettings):
     graceful_timeout_s: int = Field(
         30, ge=0, description="seconds in-flight requests may take to finish after SIGTERM"
     )
+    job_dir: Path = Field(
+        Path(tempfile.gettempdir()) / "upright360-jobs",
+        description="where video jobs keep their files (the upload, the levelled video, the "
+        "track); share it between replicas that share jobs. A tmpfs in docker-compose.yml",
+    )
+    max_video_bytes: int = Field(
+        1_000_000_000, ge=1, description="larger video uploads get 413 upload_too_large"
+    )
+    max_video_width: int = Field(7680, ge=1, description="wider video frames get 413")
+    max_video_height: int = Field(3840, ge=1, description="taller video frames get 413")
+    max_video_seconds: float = Field(1800.0, gt=0, description="longer videos get 413")
+    max_video_frames: int = Field(108_000, ge=1, description="videos of more frames get 413")
+    max_video_jobs: int = Field(
+        4, ge=1, description="video jobs queued or running (in job_dir) before 429 queue_full"
+    )
+    video_workers: int = Field(
+        1, ge=1, description="videos levelled at the same time, each in a worker process"
+    )
+    job_ttl_s: int = Field(
+        3600,
+        ge=1,
+        description="a finished job's files are deleted this long after it finishes (or at "
+        "DELETE /jobs/{id})",
+    )
+    video_stall_s: int = Field(
+        300, ge=10, description="a job whose worker reports no progress this long is ended"
+    )
+    video_codec: str = Field(
+        "h264", pattern=f"^({'|'.join(ENCODERS)})$", description="the default output codec"
+    )
+    video_crf: int | None = Field(
+        None,
+        ge=0,
+        le=51,
+        description="the default constant rate factor (None: 18 for h264, 20 for h265)",
+    )
+    video_preset: str = Field(
+        DEFAULT_PRESET, pattern=f"^({'|'.join(PRESETS)})$", description="the encoder's preset"
+    )
+    video_threads: int = Field(
+        0,
+        ge=0,
+        description="threads of a video worker's frame rotation and of FFmpeg (0: all cores)",
+    )
     prometheus_multiproc_dir: Path | None = Field(
         None,
         validation_alias=AliasChoices("PROMETHEUS_MULTIPROC_DIR"),
@@ -118,3 +164,12 @@ class Settings(BaseSettings):
     def decode_limits(self) -> DecodeLimits:
         """The largest image decoded, from ``max_width`` and ``max_height``."""
         return DecodeLimits(self.max_width, self.max_height)
+
+    def video_limits(self) -> VideoLimits:
+        """The largest video read, from the ``max_video_*`` settings."""
+        return VideoLimits(
+            self.max_video_width,
+            self.max_video_height,
+            self.max_video_seconds,
+            self.max_video_frames,
+        )

@@ -14,8 +14,10 @@ from service.api.settings import Settings
 from service.cli import archive, batch
 from service.cli import synthetic as synth_cli
 from service.cli import training as training_commands
+from service.cli import video as video_cli
 from service.evaluation import depth as eval_depth
 from service.evaluation import upright as eval_upright
+from service.evaluation import video as eval_video
 from service.geometry import resample, sphere
 from service.io import codecs
 from service.io.decode import oriented
@@ -140,8 +142,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_rotate(sub)
     batch.add_parsers(sub)
     archive.add_parser(sub)
+    video_cli.add_parser(sub)
     eval_upright.add_parser(sub)
     eval_depth.add_parser(sub)
+    eval_video.add_parser(sub)
     _add_training(sub)
     _add_synth(sub)
     return parser

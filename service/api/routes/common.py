@@ -12,16 +12,26 @@ from service.io.decode import DecodedImage, DecodeLimits, decode_panorama
 from service.pipeline.orientation import DEFAULT_ORIENTATION
 from service.pipeline.photo_sphere import DEFAULT_METADATA_USE
 
-ERROR_RESPONSES = {
-    status: {"model": ErrorResponse, "description": text}
-    for status, text in {
-        401: "an API key is configured and X-API-Key is missing or wrong",
+UNAUTHORIZED = "an API key is configured and X-API-Key is missing or wrong"
+
+
+def error_responses(descriptions: dict[int, str]) -> dict[int, dict]:
+    """OpenAPI ``responses`` of error statuses, each an ``ErrorResponse`` so described."""
+    return {
+        status: {"model": ErrorResponse, "description": text}
+        for status, text in descriptions.items()
+    }
+
+
+ERROR_RESPONSES = error_responses(
+    {
+        401: UNAUTHORIZED,
         413: "upload or image too large",
         415: "unsupported image format",
         422: "corrupt image, not 2:1, or invalid option",
         503: "busy (Retry-After) or not ready",
-    }.items()
-}
+    }
+)
 
 
 MODEL_QUERY = Query("vectorup")
