@@ -17,6 +17,9 @@ x-settings: &settings
   UPRIGHT360_UPRIGHT_MODEL: upright-int8
   UPRIGHT360_INFERENCE_WORKERS: "3"
   UPRIGHT360_MAX_QUEUE: "16"
+  UPRIGHT360_JOB_DIR: /jobs  # the video jobs' files: the tmpfs volume below, every replica's
+  UPRIGHT360_MAX_VIDEO_BYTES: "500000000"  # 4 jobs x (upload + result) fit in its 4 GB
+  UPRIGHT360_MAX_VIDEO_JOBS: "4"
 
 x-ray-image: &ray-image
   build:
@@ -46,10 +49,12 @@ services:
       resources:
         limits:
           cpus: "2"
-          memory: 3g
+          memory: 5g  # 3 GB for the models and requests; the video files its jobs write
     read_only: true  # the image needs no writable root filesystem
     tmpfs:
       - /tmp
+    volumes:
+      - jobs:/jobs
     restart: unless-stopped
 
   proxy:
@@ -79,3 +84,7 @@ services:
     profiles: ["ray"]
     command: ["upright360", "batch", "/archive/in", "/archive/out", "--engine", "ray", "--address", "ray-head:6379"]
     depends_on: [ray-worker]
+
+volumes:
+  jobs:  # video jobs (docs/deployment.md, Video jobs): in memory, shared by the replicas
+    driver_opts: {type: tmpfs, device: tmpfs, o: "size=4g,uid=10001,mode=0700"}

@@ -7,9 +7,11 @@ Used by ``tests/test_video_api.py`` and ``bench/hostile_video.py``.
 from __future__ import annotations
 
 import shutil
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import httpx
 import numpy as np
 from PIL import Image
 
@@ -181,3 +183,61 @@ def _v2(stereo: bool = False, cubemap: bool = False) -> list[mp4.Box]:
         proj = boxes[1].path("proj")
         proj.children = [proj.child("prhd"), mp4.leaf("cbmp", bytes(12))]
     return boxes
+
+
+@dataclass
+class Answer:
+    """What one case got: the ``POST`` status and code, and for a job its end state, error
+    code and error status."""
+
+    case: VideoCase
+    status: int
+    code: str | None
+    job_state: str | None = None
+    job_code: str | None = None
+    job_status: int | None = None
+    healthy: bool = True
+
+    @property
+    def as_documented(self) -> bool:
+        case = self.case
+        posted = (self.status, self.code) == (case.status, case.code)
+        if self.status != 202:
+            return posted
+        ended = self.job_state == case.job_state and self.job_code == case.job_code
+        return posted and ended and (self.job_status is None or self.job_status < 500)
+
+
+def run_corpus(url: str, cases: list[VideoCase], timeout_s: float = 180.0) -> list[Answer]:
+    """Send every case to the server at ``url``, follow its job to the end, delete it, and
+    check ``/healthz`` after each."""
+    answers = []
+    with httpx.Client(base_url=url, timeout=120) as http:
+        for case in cases:
+            if case.content is not None:
+                headers = {"Content-Type": "application/octet-stream"}
+                response = http.post("/video", content=case.content, headers=headers)
+            else:
+                files = {"video": (case.video.name, case.video.read_bytes())}
+                if case.track is not None:
+                    files["track"] = ("track.csv", case.track)
+                response = http.post("/video", files=files)
+            body = response.json()
+            code = (body.get("error") or {}).get("code")
+            answer = Answer(case, response.status_code, code)
+            if response.status_code == 202:
+                deadline = time.monotonic() + timeout_s
+                job = http.get(f"/jobs/{body['id']}").json()
+                while job["state"] in ("queued", "running") and time.monotonic() < deadline:
+                    time.sleep(0.2)
+                    job = http.get(f"/jobs/{body['id']}").json()
+                answer.job_state = job["state"]
+                if job.get("error"):
+                    answer.job_code, answer.job_status = (
+                        job["error"]["code"],
+                        job["error"]["status"],
+                    )
+                http.delete(f"/jobs/{body['id']}")
+            answer.healthy = http.get("/healthz").status_code == 200
+            answers.append(answer)
+    return answers

@@ -193,29 +193,15 @@ def test_a_worker_that_dies_fails_its_job_and_the_next_job_runs(tmp_path, good):
 
 def test_hostile_videos_get_their_documented_answers(server, corpus):
     url, _ = server
-    statuses = []
-    with httpx.Client(base_url=url, timeout=120) as http, UprightClient(url) as client:
-        for case in corpus:
-            if case.content is not None:
-                headers = {"Content-Type": "application/octet-stream"}
-                response = http.post("/video", content=case.content, headers=headers)
-            else:
-                files = {"video": (case.video.name, case.video.read_bytes())}
-                if case.track is not None:
-                    files["track"] = ("track.csv", case.track)
-                response = http.post("/video", files=files)
-            statuses.append(response.status_code)
-            assert response.status_code == case.status, (case.name, response.text)
-            if case.code is not None:
-                assert response.json()["error"]["code"] == case.code, case.name
-            if response.status_code == 202:
-                job, _ = wait(client, response.json()["id"])
-                assert job.state == case.job_state, (case.name, job.error)
-                if case.job_code is not None:
-                    assert job.error.code == case.job_code and 400 <= job.error.status < 500
-                client.delete_job(job.id)
-            assert http.get("/healthz").status_code == 200
-    assert not any(s >= 500 for s in statuses)
+    answers = hostile_video.run_corpus(url, corpus)
+    wrong = [
+        (a.case.name, a.status, a.code, a.job_state, a.job_code)
+        for a in answers
+        if not a.as_documented
+    ]
+    assert not wrong
+    assert all(a.healthy for a in answers) and not any(a.status >= 500 for a in answers)
+    assert {a.case.name for a in answers if a.status == 202} >= {"good", "truncated: media cut off"}
 
 
 def test_the_api_key_guards_the_video_routes(tmp_path, good):

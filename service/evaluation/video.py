@@ -262,7 +262,8 @@ def run(args: argparse.Namespace) -> dict:
             row["trajectory"] = asdict(trajectory)
             rows.append(row)
             tqdm.write(_line(row))
-    report = {"options": vars(args) | {"models": str(args.models)}, "videos": []}
+    options_used = {k: v for k, v in vars(args).items() if k != "func"}
+    report = {"options": options_used, "videos": []}
     for row in rows:
         report["videos"].append({k: v for k, v in row.items() if k not in ("errors", "jitters")})
     kinds = sorted({row["kind"].split()[0] for row in rows})
