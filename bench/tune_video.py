@@ -28,24 +28,29 @@ from service.pipeline.engine import Engine, UprightOptions
 from service.pipeline.up_track import TrackSettings
 from service.pipeline.video import VideoOptions, analyse
 
-VARIANTS = {
-    "k10 (shipped)": {},
-    "k5": {"key_interval": 5},
-    "k20": {"key_interval": 20},
-    "k30": {"key_interval": 30},
-    "k10 smooth 0.25 s": {"smoothing_s": 0.25},
-    "k10 smooth 0.5 s": {"smoothing_s": 0.5},
-    "k10 smooth 1 s": {"smoothing_s": 1.0},
-    "k10 smooth 5 s": {"smoothing_s": 5.0},
-    "k20 smooth 0.5 s": {"key_interval": 20, "smoothing_s": 0.5},
-    "k30 smooth 0.5 s": {"key_interval": 30, "smoothing_s": 0.5},
-    "k10 turn 30 smooth 0.5": {"key_motion_deg": 30.0, "smoothing_s": 0.5},
-    "k20 turn 30 smooth 0.5": {"key_interval": 20, "key_motion_deg": 30.0, "smoothing_s": 0.5},
-    "k10 estimate 256": {"estimate_height": 256},
-    "k10 estimate 384": {"estimate_height": 384},
-    "k10 est 256 smooth 0.5": {"estimate_height": 256, "smoothing_s": 0.5},
-    "k10 no gyroscope": {"use_motion": False},
-    "k3 no gyroscope": {"use_motion": False, "key_interval": 3},
+
+def _variant(k: int, turn: float, smooth: float, **more: object) -> dict:
+    return {"key_interval": k, "key_motion_deg": turn, "smoothing_s": smooth, **more}
+
+
+VARIANTS = {  # k: key_interval, turn: key_motion_deg, smooth: smoothing_s
+    "k20 turn 30 smooth 0.5 (shipped)": _variant(20, 30.0, 0.5),
+    "k10 turn 8 smooth 2 (first)": _variant(10, 8.0, 2.0),
+    "k5 turn 8 smooth 2": _variant(5, 8.0, 2.0),
+    "k20 turn 8 smooth 2": _variant(20, 8.0, 2.0),
+    "k30 turn 8 smooth 2": _variant(30, 8.0, 2.0),
+    "k10 turn 8 smooth 0.25": _variant(10, 8.0, 0.25),
+    "k10 turn 8 smooth 0.5": _variant(10, 8.0, 0.5),
+    "k10 turn 8 smooth 1": _variant(10, 8.0, 1.0),
+    "k10 turn 8 smooth 5": _variant(10, 8.0, 5.0),
+    "k20 turn 8 smooth 0.5": _variant(20, 8.0, 0.5),
+    "k30 turn 8 smooth 0.5": _variant(30, 8.0, 0.5),
+    "k10 turn 30 smooth 0.5": _variant(10, 30.0, 0.5),
+    "k30 turn 30 smooth 0.5": _variant(30, 30.0, 0.5),
+    "k20 turn 30 smooth 0.5, estimate 256": _variant(20, 30.0, 0.5, estimate_height=256),
+    "k20 turn 30 smooth 0.5, estimate 384": _variant(20, 30.0, 0.5, estimate_height=384),
+    "k10 no gyroscope": _variant(10, 8.0, 2.0, use_motion=False),
+    "k3 no gyroscope": _variant(3, 8.0, 2.0, use_motion=False),
 }
 
 
@@ -106,7 +111,7 @@ def _line(label: str, group: str, rows: list[dict], seconds: float) -> str:
     keys = sum(r["keys"] for r in rows) / video_s
     cost = sum(r["estimate_s"] for r in rows) / video_s
     return (
-        f"{label:20s} {group:9s} error median {error['median']:.3f} p95 {error['p95']:.3f} "
+        f"{label:38s} {group:9s} error median {error['median']:.3f} p95 {error['p95']:.3f} "
         f"max {error['max']:.2f} >10: {over:4d}; jitter p95 {jitter['p95']:.4f} max "
         f"{jitter['max']:.3f}; {keys:.1f} keys/s, {cost:.2f} s estimate / s"
     )

@@ -17,8 +17,21 @@ from service.geometry import resample, sphere
 from service.io import spherical, video
 from service.io.spherical import SphericalVideo
 from service.pipeline.engine import Engine
-from service.pipeline.up_track import KnownTrack
-from service.pipeline.video import CancelledError, VideoOptions, level_video, read_input
+from service.pipeline.up_track import (
+    Answer,
+    KnownTrack,
+    Motion,
+    TrackSettings,
+    answer_weight,
+    fuse,
+)
+from service.pipeline.video import (
+    CancelledError,
+    VideoOptions,
+    level_video,
+    read_input,
+    unlevelled_notes,
+)
 from service.synthetic import generate
 from tests.conftest import MODELS
 from tests.test_mp4 import ffprobe_streams, packets
@@ -182,3 +195,25 @@ def test_a_pose_in_the_input_is_said_and_an_mkv_input_is_read(engine, tmp_path, 
     result = level_video(mkv, tmp_path / "from-mkv.mp4", engine)
     assert result.info.container == "matroska" and result.track.levelled.all()
     assert spherical.read_spherical(tmp_path / "from-mkv.mp4").whole_sphere
+
+
+def test_frames_left_as_they_are_are_said():
+    count = 10
+    moved = Motion(
+        np.broadcast_to(np.eye(3), (count, 3, 3)).copy(),
+        np.zeros(count, int),
+        np.ones(count, bool),
+        np.zeros(count, bool),
+    )
+    tilted = sphere.pitch_roll_to_vector(20.0, 0.0)
+    answers = [Answer(0, tilted, answer_weight(0.3, True), 0.3, abstained=True)]
+    track = fuse(np.arange(count) / 30.0, moved, answers, TrackSettings())
+    assert unlevelled_notes(track, "upright") == [
+        "10 of 10 frames left as they are: no usable answer (1 of 1 key-frame answers "
+        "abstained under the upright prior (orientation=any acts on them))"
+    ]
+    answers = [Answer(0, tilted, answer_weight(0.3, False), 0.3)]
+    assert (
+        unlevelled_notes(fuse(np.arange(count) / 30.0, moved, answers, TrackSettings()), "upright")
+        == []
+    )

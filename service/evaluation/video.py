@@ -177,6 +177,8 @@ def scores(estimated: np.ndarray, truth: VideoTruth) -> dict:
     error = np.atleast_1d(sphere.angular_error_deg(filled, up))
     residual = np.array([sphere.align_rotation(v) @ u for v, u in zip(filled, up, strict=True)])
     jitter = np.atleast_1d(sphere.angular_error_deg(residual[1:], residual[:-1]))
+    levelled = np.isfinite(estimated[:, 0])
+    both = levelled[1:] & levelled[:-1]
     clean = ~truth.glitch
     return {
         "frames": len(up),
@@ -184,10 +186,12 @@ def scores(estimated: np.ndarray, truth: VideoTruth) -> dict:
         "error_deg": summary(error),
         "error_clean_deg": summary(error[clean]),
         "jitter_deg": summary(jitter),
+        "jitter_levelled_deg": summary(jitter[both]),
         "tilt_deg": summary(np.atleast_1d(sphere.angular_error_deg(up, sphere.UP))),
         "left_as_is": int((~np.isfinite(estimated[:, 0])).sum()),
         "errors": error,
         "jitters": jitter,
+        "levelled_jitters": jitter[both],
     }
 
 
@@ -265,7 +269,8 @@ def run(args: argparse.Namespace) -> dict:
     options_used = {k: v for k, v in vars(args).items() if k != "func"}
     report = {"options": options_used, "videos": []}
     for row in rows:
-        report["videos"].append({k: v for k, v in row.items() if k not in ("errors", "jitters")})
+        arrays = ("errors", "jitters", "levelled_jitters")
+        report["videos"].append({k: v for k, v in row.items() if k not in arrays})
     kinds = sorted({row["kind"].split()[0] for row in rows})
     for group in [*kinds, "all"]:
         chosen = [r for r in rows if group == "all" or r["kind"].startswith(group)]
@@ -274,7 +279,9 @@ def run(args: argparse.Namespace) -> dict:
             "frames": sum(r["frames"] for r in chosen),
             "error_deg": pooled(chosen, "errors"),
             "jitter_deg": pooled(chosen, "jitters"),
+            "jitter_levelled_deg": pooled(chosen, "levelled_jitters"),
             "over_10_deg": int(sum((r["errors"] > 10).sum() for r in chosen)),
+            "left_as_is": sum(r["left_as_is"] for r in chosen),
         }
         print(_pooled_line(group, report[group]))
     if args.out:
@@ -289,17 +296,20 @@ def _line(row: dict) -> str:
         f"{row['name'][:48]:48s} error median {e['median']:.2f} p95 {e['p95']:.2f} max "
         f"{e['max']:.2f} (clean max {c['max']:.2f}); jitter p95 {j['p95']:.3f} max "
         f"{j['max']:.3f}; keys {s['key_frames']}, abstained {s['abstained']}, rejected "
-        f"{s['rejected']}, untracked {s['untracked_frames']}, {row['seconds']:.1f} s"
+        f"{s['rejected']}, untracked {s['untracked_frames']}, left as they are "
+        f"{row['left_as_is']}, {row['seconds']:.1f} s"
     )
 
 
 def _pooled_line(group: str, figures: dict) -> str:
-    e, j = figures["error_deg"], figures["jitter_deg"]
+    e, j, lj = figures["error_deg"], figures["jitter_deg"], figures["jitter_levelled_deg"]
+    levelled = "none" if lj["median"] is None else f"p95 {lj['p95']:.4f} max {lj['max']:.4f}"
     return (
-        f"{group}: {figures['videos']} videos, {figures['frames']} frames: error median "
-        f"{e['median']:.3f} p95 {e['p95']:.3f} max {e['max']:.3f} deg, "
-        f"{figures['over_10_deg']} frames over 10 deg; jitter median {j['median']:.4f} p95 "
-        f"{j['p95']:.4f} max {j['max']:.4f} deg/frame"
+        f"{group}: {figures['videos']} videos, {figures['frames']} frames "
+        f"({figures['left_as_is']} left as they are): error median {e['median']:.3f} p95 "
+        f"{e['p95']:.3f} max {e['max']:.3f} deg, {figures['over_10_deg']} frames over 10 deg; "
+        f"jitter median {j['median']:.4f} p95 {j['p95']:.4f} max {j['max']:.4f} deg/frame "
+        f"(levelled frames: {levelled})"
     )
 
 

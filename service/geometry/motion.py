@@ -108,19 +108,26 @@ def cauchy(angles_deg: np.ndarray, scale_deg: float) -> np.ndarray:
 
 
 def robust_mean(
-    vectors: np.ndarray, weights: np.ndarray, scale_deg: float, iterations: int = 20
+    vectors: np.ndarray,
+    weights: np.ndarray,
+    scale_deg: float,
+    iterations: int = 20,
+    start: np.ndarray | None = None,
 ) -> tuple[np.ndarray | None, np.ndarray]:
     """The unit vector that minimises sum w_i rho(theta_i) over unit ``vectors`` (n, 3) with
-    ``weights`` (n,) >= 0 (module docstring), and each vector's final weight w_i / (1 +
-    (theta_i / s)^2); (None, zeros) where every weight is 0."""
+    ``weights`` (n,) >= 0 (module docstring), found from ``start`` (None: the weighted
+    medoid), and each vector's final weight w_i / (1 + (theta_i / s)^2); (None, zeros) where
+    every weight is 0."""
     vectors = np.asarray(vectors, float).reshape(-1, 3)
     weights = np.asarray(weights, float).reshape(-1)
     if not len(vectors) or weights.sum() <= 0:
         return None, np.zeros(len(vectors))
-    pairwise = sphere.angular_error_deg(vectors[:, None, :], vectors[None, :, :])
-    costs = (cauchy(np.atleast_2d(pairwise), scale_deg) * weights[None, :]).sum(axis=1)
-    costs[weights <= 0] = np.inf
-    mean = vectors[int(np.argmin(costs))]
+    if start is None:
+        pairwise = sphere.angular_error_deg(vectors[:, None, :], vectors[None, :, :])
+        costs = (cauchy(np.atleast_2d(pairwise), scale_deg) * weights[None, :]).sum(axis=1)
+        costs[weights <= 0] = np.inf
+        start = vectors[int(np.argmin(costs))]
+    mean = np.asarray(start, float)
     final = weights
     for _ in range(iterations):
         final = weights / (1.0 + (angles_deg(vectors, mean) / scale_deg) ** 2)

@@ -51,10 +51,10 @@ class TrackSettings:
     """The track's parameters (module docstring), chosen on synthetic and training-split
     videos (``upright360 eval-video``, docs/results.md)."""
 
-    key_interval: int = 10
-    key_motion_deg: float = 8.0
+    key_interval: int = 20
+    key_motion_deg: float = 30.0
     min_key_spacing: int = 3
-    smoothing_s: float = 2.0
+    smoothing_s: float = 0.5
     untracked_smoothing_s: float = 0.2
     robust_deg: float = 2.0
     outlier_deg: float = 10.0
@@ -327,15 +327,22 @@ class UpTrack:
         }
 
 
+START_ANSWERS = 7  # the answers nearest in time whose medoid starts each robust mean
+
+
 def _smoothed_at_keys(
     times: np.ndarray, w: np.ndarray, weights: np.ndarray, sigma_s: float, robust_deg: float
 ) -> np.ndarray:
-    """The robust, time-weighted mean of the ``w`` (k, 3) around each of their ``times``."""
+    """The robust, time-weighted mean of the ``w`` (k, 3) around each of their ``times``,
+    started from the medoid of the ``START_ANSWERS`` nearest (so that a window of a few
+    answers, one of them flipped, still starts from the others)."""
     out = np.empty_like(w)
     for j, t in enumerate(times):
+        nearest = np.argsort(np.abs(times - t), kind="stable")[:START_ANSWERS]
+        start, _ = motion.robust_mean(w[nearest], weights[nearest], robust_deg, iterations=0)
         near = np.abs(times - t) <= 3.0 * sigma_s
         kernel = np.exp(-0.5 * ((times[near] - t) / sigma_s) ** 2)
-        mean, _ = motion.robust_mean(w[near], weights[near] * kernel, robust_deg)
+        mean, _ = motion.robust_mean(w[near], weights[near] * kernel, robust_deg, start=start)
         out[j] = w[j] if mean is None else mean
     return out
 

@@ -315,9 +315,20 @@ def level_video(
         "level": done - analysed,
         "total": done - began,
     }
-    return VideoResult(
-        info, found, track, pixel_format, options.encode, notes + written_notes, timings
-    )
+    notes += written_notes + unlevelled_notes(track, options.upright.orientation)
+    return VideoResult(info, found, track, pixel_format, options.encode, notes, timings)
+
+
+def unlevelled_notes(track: UpTrack, orientation: str) -> list[str]:
+    """What says that frames were left as they are, and why."""
+    left = int((~track.levelled).sum())
+    if not left:
+        return []
+    abstained = sum(a.abstained for a in track.answers)
+    why = f"{abstained} of {len(track.answers)} key-frame answers abstained"
+    if abstained and orientation == "upright":
+        why += " under the upright prior (orientation=any acts on them)"
+    return [f"{left} of {len(track.times)} frames left as they are: no usable answer ({why})"]
 
 
 def _level(
