@@ -270,9 +270,12 @@ def run(args: argparse.Namespace) -> dict:
     report = {"options": options_used, "videos": []}
     for row in rows:
         arrays = ("errors", "jitters", "levelled_jitters")
-        report["videos"].append({k: v for k, v in row.items() if k not in arrays})
-    kinds = sorted({row["kind"].split()[0] for row in rows})
-    for group in [*kinds, "all"]:
+        video = {k: v for k, v in row.items() if k not in arrays}
+        video |= {k: np.round(row[k], 4).tolist() for k in arrays}  # to pool in other ways
+        report["videos"].append(video)
+    sources = sorted({row["kind"].split()[0] for row in rows})
+    kinds = sorted({row["kind"] for row in rows})
+    for group in [*sources, *(k for k in kinds if k not in sources), "all"]:
         chosen = [r for r in rows if group == "all" or r["kind"].startswith(group)]
         report[group] = {
             "videos": len(chosen),
