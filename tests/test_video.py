@@ -27,6 +27,7 @@ from service.pipeline.up_track import (
 )
 from service.pipeline.video import (
     CancelledError,
+    FrameRotator,
     VideoOptions,
     level_video,
     read_input,
@@ -217,3 +218,19 @@ def test_frames_left_as_they_are_are_said():
         unlevelled_notes(fuse(np.arange(count) / 30.0, moved, answers, TrackSettings()), "upright")
         == []
     )
+
+
+def test_rotation_maps_are_reused_while_the_rotation_barely_moves(room):
+    rotate = FrameRotator(threads=1, reuse_deg=0.05)
+    planes = [room[:, :, 0].copy(), room[::2, ::2, 1].copy()]  # a luma and a chroma size
+    first = sphere.align_rotation(sphere.pitch_roll_to_vector(10.0, 5.0))
+    near = sphere.align_rotation(sphere.pitch_roll_to_vector(10.03, 5.0))  # 0.03 deg away
+    far = sphere.align_rotation(sphere.pitch_roll_to_vector(10.5, 5.0))
+    out = rotate(planes, first)
+    np.testing.assert_array_equal(out[0], resample.rotate(planes[0], first))
+    np.testing.assert_array_equal(out[1], resample.rotate(planes[1], first))
+    rotate(planes, near)
+    assert rotate.made == 1  # the same maps: at most 0.05 degrees off
+    out = rotate(planes, far)
+    assert rotate.made == 2
+    np.testing.assert_array_equal(out[0], resample.rotate(planes[0], far))

@@ -1,5 +1,5 @@
 """The HTTP service: app factory, routers, schemas, error mapping, settings, metrics, the
-inference pool and a typed client.
+inference pool, video jobs and their worker processes (``jobs``) and a typed client.
 
 May import every layer below (``pipeline`` and down); nothing below imports it.
 """

@@ -485,11 +485,6 @@ class VideoJobs:
             except OSError:
                 LOG.exception("sweeping %s", self.store.root)
 
-    @property
-    def worker_pids(self) -> list[int]:
-        """The ids of the worker processes running now."""
-        return [pid for w in self._workers if (pid := w.pid) is not None]
-
     def close(self) -> None:
         """Stop the threads and end the processes (a job in progress is failed as lost)."""
         self._closing.set()

@@ -159,7 +159,8 @@ def read_input(
 
 class FrameRotator:
     """Rotates a frame's planes, one set of maps per plane size (``resample.rotation_maps``),
-    remade only when the rotation moves more than ``reuse_deg`` from theirs."""
+    remade only when the rotation moves more than ``reuse_deg`` from theirs; ``made``: how
+    many times they were."""
 
     def __init__(self, threads: int, reuse_deg: float) -> None:
         self.threads, self.reuse_deg = threads, reuse_deg
