@@ -24,6 +24,7 @@ a job whose owner went away (a server restarted) is marked so after ``video_stal
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import json
 import logging
@@ -390,15 +391,28 @@ def run_job(store: JobStore, engine: Engine, settings: Settings, job_id: str) ->
         shutil.rmtree(folder, ignore_errors=True)
         return
     except InputError as exc:
+        _drop_results(folder)
         store.fail(job_id, exc.code, exc.message, INPUT_STATUS.get(exc.code, 422))
     except Exception as exc:
-        LOG.error("video job %s: %s", job_id, traceback.format_exc())
-        store.fail(job_id, "internal_error", f"internal error: {type(exc).__name__}", 500)
+        _drop_results(folder)
+        if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
+            message = "the job folder filled up while the result was written; send it later"
+            store.fail(job_id, "no_space", message, 503)
+        else:
+            LOG.error("video job %s: %s", job_id, traceback.format_exc())
+            store.fail(job_id, "internal_error", f"internal error: {type(exc).__name__}", 500)
     finally:
         for name in (INPUT, TRACK_IN):
             folder.joinpath(name).unlink(missing_ok=True)
         if cancelled():
             shutil.rmtree(folder, ignore_errors=True)
+
+
+def _drop_results(folder: Path) -> None:
+    """Remove what a failed job wrote (whole or in part)."""
+    for path in folder.glob("*"):
+        if path.name.startswith((VIDEO, TRACK_CSV, TRACK_JSON)):
+            path.unlink(missing_ok=True)
 
 
 class VideoJobs:

@@ -160,18 +160,13 @@ async def post_video(
     settings, store = resources.settings, resources.jobs.store
     if store.active() >= settings.max_video_jobs:
         raise _queue_full(settings.max_video_jobs)
-    job_id, folder = store.reserve()
     try:
-        try:
-            with open(folder / jobs.INPUT, "wb") as sink:
-                track = await read_video_upload(request, settings.max_video_bytes, sink)
-        except OSError as exc:
-            raise ApiError(
-                503,
-                "no_space",
-                f"the job folder cannot hold the upload ({exc.strerror}); retry later",
-                headers={"Retry-After": str(RETRY_AFTER_S)},
-            ) from exc
+        job_id, folder = store.reserve()
+    except OSError as exc:
+        raise _no_space(exc) from exc
+    try:
+        with open(folder / jobs.INPUT, "wb") as sink:
+            track = await read_video_upload(request, settings.max_video_bytes, sink)
         if track is not None:
             try:
                 read_known_track(track.decode("utf-8"))
@@ -200,6 +195,9 @@ async def post_video(
         }
         if not store.admit(job_id, state, settings.max_video_jobs):
             raise _queue_full(settings.max_video_jobs)
+    except OSError as exc:  # the folder is full (or gone)
+        shutil.rmtree(folder, ignore_errors=True)
+        raise _no_space(exc) from exc
     except BaseException:
         shutil.rmtree(folder, ignore_errors=True)
         raise
@@ -207,6 +205,15 @@ async def post_video(
     body = job_response(store.read(job_id) or state)
     return JSONResponse(
         body.model_dump(mode="json"), status_code=202, headers={"Location": f"/jobs/{job_id}"}
+    )
+
+
+def _no_space(exc: OSError) -> ApiError:
+    return ApiError(
+        503,
+        "no_space",
+        f"the job folder cannot hold the upload ({exc.strerror or exc}); retry later",
+        headers={"Retry-After": str(RETRY_AFTER_S)},
     )
 
 
