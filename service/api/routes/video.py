@@ -208,22 +208,16 @@ async def post_video(
     )
 
 
+def _retry_later(status: int, code: str, message: str) -> ApiError:
+    return ApiError(status, code, f"{message}; retry later", {"Retry-After": str(RETRY_AFTER_S)})
+
+
 def _no_space(exc: OSError) -> ApiError:
-    return ApiError(
-        503,
-        "no_space",
-        f"the job folder cannot hold the upload ({exc.strerror or exc}); retry later",
-        headers={"Retry-After": str(RETRY_AFTER_S)},
-    )
+    return _retry_later(503, "no_space", f"the job folder cannot hold it ({exc.strerror or exc})")
 
 
 def _queue_full(limit: int) -> ApiError:
-    return ApiError(
-        429,
-        "queue_full",
-        f"{limit} video jobs are queued or running; retry later",
-        headers={"Retry-After": str(RETRY_AFTER_S)},
-    )
+    return _retry_later(429, "queue_full", f"{limit} video jobs are queued or running")
 
 
 def _state(resources: ResourcesDep, job_id: str) -> dict:
