@@ -1,5 +1,6 @@
 """Prometheus metrics (``prometheus_client``): request counts and latencies, inference time
-per model, requests refused with 503, and the execution providers the models run on.
+per model, requests refused with 503, the execution providers the models run on, and video
+jobs ended with their frames and seconds.
 
 With several worker processes (``upright360 serve --workers N``) the serve command points
 ``PROMETHEUS_MULTIPROC_DIR`` at a fresh folder before the workers start; each worker then
@@ -69,6 +70,21 @@ class Metrics:
             registry=self.registry,
             multiprocess_mode="max",
         )
+        self.video_jobs = Counter(
+            "upright360_video_jobs",
+            "Video jobs ended, by state (done, failed, cancelled).",
+            ["state"],
+            registry=self.registry,
+        )
+        self.video_frames = Counter(
+            "upright360_video_frames", "Video frames levelled.", registry=self.registry
+        )
+        self.video_seconds = Histogram(
+            "upright360_video_job_seconds",
+            "Seconds a video job took from its start in a worker.",
+            buckets=(1.0, 5.0, 15.0, 60.0, 300.0, 900.0, 3600.0),
+            registry=self.registry,
+        )
 
     def record_request(self, path: str, status: int, seconds: float) -> None:
         self.requests.labels(path, str(status)).inc()
@@ -82,6 +98,11 @@ class Metrics:
     def record_providers(self, providers: Sequence[str]) -> None:
         for rank, provider in enumerate(providers):
             self.providers.labels(provider, str(rank)).set(1)
+
+    def record_video_job(self, state: str, frames: int, seconds: float) -> None:
+        self.video_jobs.labels(state).inc()
+        self.video_frames.inc(frames)
+        self.video_seconds.observe(seconds)
 
     def render(self) -> str:
         """The Prometheus text exposition format, summed over every worker process."""
