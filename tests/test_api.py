@@ -46,6 +46,24 @@ def test_upright_answers_with_the_schema_and_its_timings(app_client, room_jpeg):
     assert body["refined"] and body["spread_deg"] is None  # the lines refined one CNN view
 
 
+def test_the_answer_says_what_each_opinion_on_the_axis_chose(app_client, room_jpeg):
+    """AxisUp's and the views' choices, each a frame axis near the true up on a clear room;
+    none without refinement, and the views' none where the service runs without them."""
+    v = sphere.pitch_roll_to_vector(25.0, 10.0)
+    opinions = post(app_client, "/upright", room_jpeg).json()["axis_opinions"]
+    assert opinions["agree"] is True
+    for name in ("axisup", "views"):
+        assert sphere.angular_error_deg(np.array(opinions[name]), v) < 2.0
+    assert post(app_client, "/upright", room_jpeg, refine="false").json()["axis_opinions"] is None
+    settings = Settings(models_dir=MODELS, views_model="", inference_workers=1)
+    with TestClient(create_app(settings)) as alone:
+        body = post(alone, "/upright", room_jpeg).json()
+        listed = alone.get("/models").json()
+    assert body["axis_opinions"]["views"] is None and body["axis_opinions"]["agree"] is None
+    assert sphere.angular_error_deg(np.array(body["axis_opinions"]["axisup"]), v) < 2.0
+    assert "views" not in listed and "views" in app_client.get("/models").json()
+
+
 def test_a_spread_is_reported_where_the_cnn_answers_with_its_views(app_client, room_jpeg):
     body = post(app_client, "/upright", room_jpeg, refine="false").json()
     assert body["spread_deg"] >= 0.0  # the 16 horizon views
@@ -89,6 +107,7 @@ def test_models_lists_the_engines_manifests(app_client):
         "vectorup",
         "anglesup",
         "axis",
+        "views",
         "depth",
         "depth_models",
         "execution_providers",

@@ -37,6 +37,15 @@ def test_a_few_right_answers_at_the_top_are_pooled_with_those_below_them():
     np.testing.assert_allclose(whole[1], [outcomes.mean()])
 
 
+def test_too_few_answers_give_a_lower_bound_not_their_share():
+    """Nine answers, all right, fitted with at least twenty behind each value: one value,
+    nine twentieths (the eleven missing counted wrong), not 1.0."""
+    knots, values = isotonic(np.linspace(0.5, 0.9, 9), np.ones(9), min_count=20)
+    assert len(knots) == 1 and values[0] == pytest.approx(9 / 20)
+    _, enough = isotonic(np.linspace(0.5, 0.9, 30), np.ones(30), min_count=20)
+    np.testing.assert_allclose(enough, [1.0])  # thirty of thirty are their own share
+
+
 def test_a_calibrated_score_is_the_observed_frequency(tmp_path):
     rng = np.random.default_rng(3)
     scores = rng.uniform(0, 1, 20_000)
@@ -57,14 +66,15 @@ def test_a_prior_with_its_own_tables_uses_them_and_the_others_the_top_level_ones
     def table(value: float) -> dict:
         return {"scores": [0.0, 1.0], "values": [value, value]}
 
-    data = {"refined": table(0.3), "line_free": table(0.4)}
-    data["upright"] = {"refined": table(0.8), "line_free": table(0.9)}
+    data = {"refined": table(0.3), "line_free": table(0.4), "disputed": table(0.1)}
+    data["upright"] = {"refined": table(0.8), "line_free": table(0.9), "disputed": table(0.2)}
     (tmp_path / "confidence.json").write_text(json.dumps(data))
     calibration = ConfidenceCalibration.load(tmp_path / "confidence.json")
     assert calibration.apply("refined", 0.5, "upright") == pytest.approx(0.8)
     assert calibration.apply("line_free", 0.5, "upright") == pytest.approx(0.9)
     assert calibration.apply("refined", 0.5, "any") == pytest.approx(0.3)
     assert calibration.apply("line_free", 0.5) == pytest.approx(0.4)
+    assert calibration.apply("disputed", 0.5, "upright") == pytest.approx(0.2)
     del data["upright"]["line_free"]
     (tmp_path / "confidence.json").write_text(json.dumps(data))
     with pytest.raises(ValueError, match="invalid"):
@@ -82,7 +92,8 @@ def test_selection_samples_follow_their_protocols_in_turn(tmp_path):
     samples = SelectionSamples([panorama], 4, 0.0, 2, 7_000_000, 1, ("level", "handheld"))
     got = list(samples)
     assert len(got) == len(samples) == 6
-    tilts = [sphere.tilt_deg(v) for _, v, _ in got]
+    tilts = [sphere.tilt_deg(v) for _, v, _, _ in got]
+    assert [source for *_, source in got] == ["camera"] * 4 + ["render"] * 2
     assert tilts[0] == tilts[2] == tilts[4] == 0.0
     assert all(3.0 <= tilts[k] <= 30.0 for k in (1, 3, 5))
     level_image = got[0][0]

@@ -163,3 +163,28 @@ def test_the_protocols_poses():
         assert view.shape == image.shape
         assert all(sorted(map(tuple, view[r])) == sorted(map(tuple, image[r])) for r in range(8))
     assert len({v.tobytes() for v in views}) > 6
+
+
+def test_figures_by_source_type_and_kind_by_hand():
+    errors = np.array([1.0, 150.0, 3.0, 80.0, 2.0, 20.0])
+    vectors = np.tile([0.0, 0.0, 1.0], (6, 1))
+    sources = np.array(["camera", "camera", "camera", "hdri", "hdri", "render"])
+    kinds = np.array(["indoor", "indoor", "outdoor", "outdoor", "outdoor", "indoor"])
+    confidence = np.array([0.99, 0.97, np.nan, 0.96, 0.5, 0.95])
+    flagged = np.array([0, 1, 0, 0, 0, 0], bool)
+    none = np.zeros(6, bool)
+    s = eval_upright.summarise(
+        errors, vectors, kinds, None, None, confidence, flagged, none, none, sources
+    )
+    camera, indoor = s["by_source"]["camera"], s["by_source"]["camera indoor"]
+    assert camera["count"] == 3 and camera["under_5"] == pytest.approx(2 / 3)
+    assert camera["upside_down"] == pytest.approx(1 / 3)
+    assert camera["wrong_axis_unflagged"] == 0.0  # the one upside down is flagged
+    assert camera["threshold_under_5"] == pytest.approx(0.5)  # 0.99 right, 0.97 wrong
+    assert camera["threshold_reach"] == pytest.approx(2 / 3)  # NaN counts as unreached
+    assert indoor["count"] == 2 and s["by_source"]["camera outdoor"]["count"] == 1
+    hdri = s["by_source"]["hdri"]
+    assert hdri["sideways"] == 0.5 and hdri["wrong_axis_unflagged"] == 0.5
+    assert s["by_source"]["render"]["threshold_under_5"] == 0.0
+    table = eval_upright.format_table({"X": {**s, "max_cell_median_deg": None}})
+    assert "X | camera indoor: n 2" in table

@@ -78,6 +78,34 @@ def test_the_upright_prior_outweighs_a_confident_sideways_answer_but_not_a_certa
     assert int(np.argmax(prior.posterior(AXES, certain))) == 0
 
 
+def test_the_views_evidence_is_a_factor_of_its_own():
+    """P^power exp(b E) p(u), normalised: with the prior's density equal at two candidates,
+    their posterior odds are the evidence's odds times exp of the views' difference."""
+    candidates = np.stack([tilted(10, 0), tilted(10, 180), tilted(100, 90)])
+    p = np.array([0.6, 0.3, 0.1])
+    views = np.array([-3.0, -0.5, -8.0])
+    for prior in PRIORS.values():
+        posterior = prior.posterior(candidates, p, views)
+        odds = (0.6 / 0.3) ** prior.evidence_power * math.exp(-3.0 + 0.5)
+        assert posterior[0] / posterior[1] == pytest.approx(odds)
+        assert posterior.sum() == pytest.approx(1.0)
+    # views of no preference change nothing
+    np.testing.assert_allclose(
+        PRIORS["upright"].posterior(candidates, p, np.full(3, -2.0)),
+        PRIORS["upright"].posterior(candidates, p),
+    )
+
+
+def test_a_disputed_answer_abstains_where_the_prior_abstains_at_all():
+    """Disagreement between the two opinions is doubt: under ``upright`` a tilted disputed
+    answer abstains however sure its posterior; near level, or under ``any``, it does not."""
+    upright, uniform = PRIORS["upright"], PRIORS["any"]
+    assert upright.abstains(0.999, tilted(20), disputed=True)
+    assert not upright.abstains(0.999, tilted(20))
+    assert not upright.abstains(0.999, tilted(3), disputed=True)
+    assert not uniform.abstains(0.999, tilted(60), disputed=True)
+
+
 def test_a_tilted_frame_is_judged_by_the_tilt_of_each_axis():
     """The candidates are the frame's axes in the input's frame: of two equally likely
     axes, the one nearer the input's +z wins."""
@@ -258,11 +286,12 @@ def test_a_sharpened_answer_is_given_the_confidence_of_a_line_free_one(engine, t
     """A room (the lines find its frame), poles on a sky (a weak vertical sharpens the CNN's
     answer) and a sky over a blurred ground (the CNN alone), through a calibration whose two
     tables are constants of their own: the sharpened answer is weighed as a line-free one."""
-    values = {"refined": 0.91, "line_free": 0.33}
+    values = {"refined": 0.91, "line_free": 0.33, "disputed": 0.05}
     tables = {kind: {"scores": [0.0, 1.0], "values": [value] * 2} for kind, value in values.items()}
     path = tmp_path / "confidence.json"
     path.write_text(json.dumps(tables | {"upright": tables}))
-    served = Engine(engine.upright, engine.axis, calibration=ConfidenceCalibration.load(path))
+    calibration = ConfidenceCalibration.load(path)
+    served = Engine(engine.upright, engine.axis, calibration=calibration, views=engine.views)
     v = sphere.pitch_roll_to_vector(-20.0, 12.0)
     scenes = [
         ("refined", generate(5, height=256, kind="indoor").rgb, False),

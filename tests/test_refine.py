@@ -391,10 +391,11 @@ def shipped_axisup() -> AxisClassifier:
 
 
 def decide(image: np.ndarray, v0: np.ndarray, segments: LineSegments | None = None):
-    """``refine_estimate`` as the service calls it."""
+    """``refine_estimate`` as the service calls it, with AxisUp alone: the refinement and the
+    decision."""
     segments = detect_segments(image) if segments is None else segments
     axis = shipped_axisup()
-    return refine_estimate(v0, segments, axis, axis.model_input(image))
+    return refine_estimate(v0, segments, axis, axis.model_input(image))[:2]
 
 
 def test_a_prior_beyond_the_gate_is_refined_through_the_room_frame():

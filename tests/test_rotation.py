@@ -468,6 +468,29 @@ def test_perspective_view_samples_the_panorama():
         assert np.abs(view - want).max() < 2.0  # bilinear over ~1.4 degree pixels
 
 
+def test_the_fast_map_of_a_view_is_the_exact_one_within_a_twentieth_of_a_pixel():
+    """``fast_perspective_map`` (float32, OpenCV's phase) against ``perspective_map``
+    (float64), for views looking anywhere, a pole and the seam included; several views of
+    ``perspective_views`` are each the one ``perspective_view`` cuts."""
+    in_hw = (512, 1024)
+    rotations = [
+        sphere.align_rotation(sphere.pitch_roll_to_vector(p, r)).T
+        for p, r in ((0, 0), (35, -120), (-80, 40), (89, 179))
+    ]
+    for rotation in rotations:
+        exact = perspective.perspective_map(rotation, 90.0, (64, 64), in_hw, pad=1)
+        fast = perspective.fast_perspective_map(rotation, 90.0, (64, 64), in_hw, pad=1)
+        du = np.abs(exact[0] - fast[0])
+        du = np.minimum(du, in_hw[1] - du)  # the seam: a whole turn apart is the same place
+        assert du.max() < 0.05 and np.abs(exact[1] - fast[1]).max() < 0.05
+    image = np.random.default_rng(2).integers(0, 256, (*in_hw, 3), dtype=np.uint8)
+    many = perspective.perspective_views(image, np.stack(rotations), 90.0, (32, 32))
+    for view, rotation in zip(many, rotations, strict=True):
+        np.testing.assert_array_equal(
+            view, perspective.perspective_view(image, rotation, 90.0, (32, 32))
+        )
+
+
 def test_threads_change_the_threads_not_the_result():
     image = np.random.default_rng(5).integers(0, 256, (512, 1024, 3), dtype=np.uint8)
     depth = (1.0 + image[..., 0]).astype(np.float32)

@@ -244,7 +244,7 @@ def test_missing_model_stops_startup_naming_the_file(tmp_path):
     assert "upright-int8.json" in str(info.value)  # the service's VectorUp: the int8 copy
     corrupt = tmp_path / "corrupt"
     corrupt.mkdir()
-    for name in ("upright-int8", "upright-angles", "upright-axis", "depth"):
+    for name in ("upright-int8", "upright-angles", "upright-axis", "upright-views", "depth"):
         manifest = json.loads((MODELS / f"{name}.json").read_text())
         (corrupt / f"{name}.json").write_text(json.dumps(manifest))
         (corrupt / manifest["file"]).write_bytes(b"not an onnx graph")  # all present, all broken

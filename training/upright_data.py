@@ -172,13 +172,15 @@ def random_condition(rng: np.random.Generator, share: float) -> str:
 
 @dataclass(frozen=True)
 class SelectionSamples:
-    """Tilted poses of the training split's selection fold (``datasets.selection_fold``), a
-    share ``condition_share`` under a random capture condition, then ``synthetic`` scenes from
-    seed ``first_scene`` (indoor and outdoor in turn) that no model saw: what parameters and
-    the confidence calibration are chosen on, never the validation split. ``tilts``: the
-    protocols of ``poses.TILT_PROTOCOLS`` the poses follow, in turn (pose k of a panorama the
-    k-th modulo their number; synthetic scenes in turn too). Iterating yields (tilted RGB
-    panorama, true up vector, condition name or ``synthetic``)."""
+    """Tilted poses of panoramas no model trained on (``from_data``: the training split's
+    selection fold, ``datasets.selection_fold``, and its ``camera/`` photos, which the models
+    never saw), a share ``condition_share`` under a random capture condition, then
+    ``synthetic`` scenes from seed ``first_scene`` (indoor and outdoor in turn) that no model
+    saw: what parameters and the confidence calibration are chosen on, never the validation
+    split. ``tilts``: the protocols of ``poses.TILT_PROTOCOLS`` the poses follow, in turn (pose
+    k of a panorama the k-th modulo their number; synthetic scenes in turn too). Iterating
+    yields (tilted RGB panorama, true up vector, condition name or ``synthetic``, source type:
+    the panorama's ``source_type``, ``render`` for a synthetic scene)."""
 
     panoramas: list[RealPanorama]
     poses: int
@@ -199,15 +201,25 @@ class SelectionSamples:
         seed: int,
         tilts: tuple[str, ...] = ("sphere",),
     ) -> SelectionSamples:
-        """The selection fold of the panorama folders ``data_dirs`` (each with SOURCES.tsv)."""
+        """The selection fold of the panorama folders ``data_dirs`` (each with SOURCES.tsv),
+        then the training split's ``camera/`` photos."""
         train, _ = datasets.split_real(datasets.real_panoramas(*data_dirs))
         _, select = datasets.selection_fold(train)
-        return cls(select, poses_per_panorama, condition_share, synthetic, first_scene, seed, tilts)
+        camera = [p for p in train if p.group.startswith("camera:") and p not in select]
+        return cls(
+            select + camera,
+            poses_per_panorama,
+            condition_share,
+            synthetic,
+            first_scene,
+            seed,
+            tilts,
+        )
 
     def __len__(self) -> int:
         return len(self.panoramas) * self.poses + self.synthetic
 
-    def __iter__(self) -> Iterator[tuple[np.ndarray, np.ndarray, str]]:
+    def __iter__(self) -> Iterator[tuple[np.ndarray, np.ndarray, str, str]]:
         lattices = {
             t: poses.protocol_poses(t, self.poses, len(self.panoramas), self.seed)
             for t in self.tilts
@@ -220,7 +232,8 @@ class SelectionSamples:
                 v = lattices[protocol][i, k]
                 view = poses.level_view(upright, rng) if protocol == "level" else upright
                 condition = random_condition(rng, self.condition_share)
-                yield conditions.captured(view, v, condition, rng), v, condition
+                captured = conditions.captured(view, v, condition, rng)
+                yield captured, v, condition, panorama.source_type
         count = max(self.synthetic, 1)
         scene_poses = {  # over the sphere: the plain lattice (earlier releases' scene poses)
             t: sphere.fibonacci_upright_vectors(count)
@@ -232,7 +245,7 @@ class SelectionSamples:
             kind = "indoor" if k % 2 else "outdoor"
             scene = generate(self.first_scene + k, height=512, kind=kind).rgb
             v = scene_poses[self.tilts[k % len(self.tilts)]][k]
-            yield poses.tilt(scene, v), v, "synthetic"
+            yield poses.tilt(scene, v), v, "synthetic", "render"
 
 
 def tilted_batches(

@@ -14,6 +14,7 @@ import secrets
 import numpy as np
 
 from service.api.schemas import (
+    AxisOpinions,
     DepthAlignment,
     EncodedImage,
     InputInfo,
@@ -60,6 +61,18 @@ def refinement_fields(refinement: Refinement | None) -> dict[str, bool | int | s
     }
 
 
+def axis_opinions(result: UprightResult | None) -> AxisOpinions | None:
+    """What AxisUp and the views chose alone (``UprightResult.opinions``), or None."""
+    opinions = result.opinions() if result else None
+    if opinions is None:
+        return None
+    axis_up, views = opinions
+    agree = None if views is None else not result.axis.disputed
+    return AxisOpinions(
+        axisup=axis_up.tolist(), views=None if views is None else views.tolist(), agree=agree
+    )
+
+
 def input_info(decoded: DecodedImage) -> InputInfo:
     """The upload as received, and what the service changed about it."""
     found = decoded.metadata.photo_sphere
@@ -88,6 +101,7 @@ def upright_fields(
         "confidence": result.confidence if result else None,
         "spread_deg": estimate.spread_deg if estimate else None,
         "flipped_suspect": result.flipped_suspect if result else False,
+        "axis_opinions": axis_opinions(result),
         **refinement_fields(result.refinement if result else None),
         "model": estimate.model if estimate else ("metadata" if source == "metadata" else "caller"),
         "orientation": result.orientation if result else None,

@@ -51,6 +51,24 @@ class MetadataPoseInfo(BaseModel):
     roll_deg: float
 
 
+class AxisOpinions(BaseModel):
+    """The up vector that each opinion on the frame's axis chose alone."""
+
+    axisup: list[float] = Field(
+        description="AxisUp's choice among the frame's six signed axes, [x, y, z] in the "
+        "input's frame (it sees the whole panorama at 320x160)"
+    )
+    views: list[float] | None = Field(
+        description="the views' choice (the frame's cube faces at 224 px, where objects are "
+        "recognisable); null without a views model"
+    )
+    agree: bool | None = Field(
+        description="whether the two chose the same axis; false sets flipped_suspect, gives "
+        "the disputed answers' confidence and, under orientation=upright, abstains from 5 "
+        "degrees of tilt; null without a views model"
+    )
+
+
 class UprightResponse(BaseModel):
     """The estimated upright vector of a panorama."""
 
@@ -75,8 +93,13 @@ class UprightResponse(BaseModel):
         "(null where one view was used)"
     )
     flipped_suspect: bool = Field(
-        description="the answer may be on its side or upside down: AxisUp or the CNN's views "
-        "are unsure of the axis, or the answer abstained"
+        description="the answer may be on its side or upside down: the axis's posterior is "
+        "under 0.9, the CNN's views disagree about up and down, AxisUp and the views disagree "
+        "(axis_opinions), or the answer abstained"
+    )
+    axis_opinions: AxisOpinions | None = Field(
+        description="what AxisUp and the views each chose alone; null where no axis decision "
+        "was made (refine=false, or the vector was given)"
     )
     refined: bool = Field(description="vanishing points of line segments refined the vector")
     inliers: int = Field(description="line segments supporting the refined vertical")

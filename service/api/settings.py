@@ -15,6 +15,7 @@ from service.geometry.view_sets import VIEW_COUNTS
 from service.inference.axis import DEFAULT_AXIS_MODEL
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
 from service.inference.sessions import DEFAULT_PROVIDERS, Providers
+from service.inference.views import DEFAULT_VIEWS_MODEL
 from service.io.decode import DecodeLimits
 from service.io.video import DEFAULT_PRESET, ENCODERS, PRESETS, VideoLimits
 from service.pipeline.depth import DEFAULT_THRESHOLD_DEG
@@ -82,6 +83,11 @@ class Settings(BaseSettings):
         le=4096,
         description="rows of the equirectangular depth the views are blended into (columns: "
         "twice as many), before it is rotated back onto the input",
+    )
+    views_model: str = Field(
+        DEFAULT_VIEWS_MODEL,
+        description="the views model's manifest name (a second opinion on the axis, from "
+        "pinhole views that see objects); empty: AxisUp alone",
     )
     max_upload_bytes: int = Field(50_000_000, description="larger uploads get 413")
     max_width: int = Field(12000, description="wider images get 413 (read from the header)")
@@ -228,7 +234,13 @@ class Settings(BaseSettings):
 
     def model_names(self) -> ModelNames:
         """The manifests behind the API's model choices."""
-        return ModelNames(self.upright_model, self.angles_model, self.axis_model, self.depth_model)
+        return ModelNames(
+            self.upright_model,
+            self.angles_model,
+            self.axis_model,
+            self.depth_model,
+            self.views_model,
+        )
 
     def decode_limits(self) -> DecodeLimits:
         """The largest image decoded, from ``max_width`` and ``max_height``."""

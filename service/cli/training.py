@@ -261,6 +261,47 @@ def _run_average(args: argparse.Namespace) -> int:
     return _training("weight_average").run(args)
 
 
+def add_train_views(sub: argparse._SubParsersAction) -> None:
+    """Register ``train-views``."""
+    p = sub.add_parser(
+        "train-views",
+        help="train the views model, the second opinion on the axis (needs the train extra)",
+    )
+    p.add_argument("--data", nargs="+", required=True, help="panorama folders (SOURCES.tsv)")
+    p.add_argument("--workdir", default="~/.cache/upright360/views")
+    p.add_argument(
+        "--stage",
+        choices=["crops", "features", "train", "all"],
+        default="all",
+        help="one stage, or all in turn (each resumes where it stopped)",
+    )
+    p.add_argument("--captures", type=int, default=40, help="captures per fit-fold panorama")
+    p.add_argument(
+        "--held-out-captures",
+        type=int,
+        default=24,
+        help="captures per selection-fold and camera/ panorama",
+    )
+    p.add_argument("--synthetic", type=int, default=300, help="synthetic scenes")
+    p.add_argument("--synthetic-captures", type=int, default=8, help="captures per scene")
+    p.add_argument("--fov", type=float, default=90.0, help="the views' field of view, degrees")
+    p.add_argument("--size", type=int, default=224, help="the views' side, pixels")
+    p.add_argument("--tap", type=int, default=11, help="frozen blocks whose output is cached")
+    p.add_argument("--epochs", type=int, default=8)
+    p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--weight-decay", type=float, default=1e-2)
+    p.add_argument("--dropout", type=float, default=0.3)
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0: its default)")
+    p.add_argument("--seed", type=int, default=44)
+    p.add_argument("--out", default="models/upright-views.onnx", help="the exported model")
+    p.set_defaults(func=_run_train_views)
+
+
+def _run_train_views(args: argparse.Namespace) -> int:
+    return _training("view_train").run(args)
+
+
 def _training(module: str):
     """``training.<module>``, or a clear error where the training code is not installed."""
     try:
@@ -279,3 +320,4 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     add_quantize_upright(sub)
     add_calibrate_confidence(sub)
     add_average_checkpoints(sub)
+    add_train_views(sub)

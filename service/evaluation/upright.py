@@ -21,14 +21,21 @@ variant and condition. Every row also counts the answers the service *flags*
 ``inverted_unflagged`` counts only the inverted answers without the flag. The share under 5
 degrees per confidence band is printed, and ``upright_reliability.png`` plots, for each
 confidence threshold, the share under 5 degrees of the answers above it and the share of
-answers that reach it.
+answers that reach it. Every row is also broken down by source type
+(``datasets.SOURCE_TYPES``: camera photos, HDRIs, renderings) and indoor/outdoor within each:
+the share under 5 degrees, sideways and upside down (and those on a wrong axis without the
+flag), rotated and abstained, and the share under 5 degrees of the answers at the published
+confidence threshold with the share that reach it. ``--synthetic`` adds scenes of the
+generator that no model trained on (source type ``render``).
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import itertools
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,13 +46,16 @@ from service.evaluation import conditions, plots, poses
 from service.evaluation.datasets import real_panoramas, selection_fold, split_real
 from service.geometry import sphere
 from service.inference.axis import DEFAULT_AXIS_MODEL, AxisClassifier
-from service.inference.calibration import ConfidenceCalibration
+from service.inference.calibration import PUBLISHED_THRESHOLD, ConfidenceCalibration
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL
 from service.inference.upright import UprightEstimator
+from service.inference.views import DEFAULT_VIEWS_MODEL, ViewJudge
 from service.pipeline.depth import DEFAULT_THRESHOLD_DEG
 from service.pipeline.engine import Engine, UprightOptions
 from service.pipeline.orientation import DEFAULT_ORIENTATION, ORIENTATIONS
+from service.synthetic import generate
 
+EVAL_SCENES = 10_000_000  # the synthetic scenes' first seed (no training run uses it)
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".webp", ".tif", ".tiff"}
 PITCH_EDGES = np.linspace(-90, 90, 13)  # 15 degree cells
 ROLL_EDGES = np.linspace(-180, 180, 25)
@@ -89,6 +99,41 @@ def by_group(errors: np.ndarray, groups: np.ndarray) -> dict[str, dict]:
     }
 
 
+def by_source(
+    errors: np.ndarray,
+    sources: np.ndarray,
+    kinds: np.ndarray,
+    confidence: np.ndarray,
+    flagged: np.ndarray,
+    rotated: np.ndarray,
+    abstained: np.ndarray,
+) -> dict[str, dict]:
+    """Per source type, and per source type and kind (``camera indoor``...): count, shares
+    under 5 degrees, sideways, upside down, on a wrong axis (60 degrees or more off) without
+    the flag, rotated, abstained, and at ``PUBLISHED_THRESHOLD`` the share under 5 degrees of
+    the answers that reach it (None if none) and the share that reach it."""
+    labels = {}
+    for s in sorted(set(sources.tolist())):
+        labels[s] = sources == s
+        for k in sorted(set(kinds[sources == s].tolist())):
+            labels[f"{s} {k}"] = (sources == s) & (kinds == k)
+    out = {}
+    for label, inside in labels.items():
+        e, above = errors[inside], confidence[inside] >= PUBLISHED_THRESHOLD
+        out[label] = {
+            "count": int(inside.sum()),
+            "under_5": float(np.mean(e < 5)),
+            "sideways": float(np.mean((e >= 60) & (e <= 120))),
+            "upside_down": float(np.mean(e > 120)),
+            "wrong_axis_unflagged": float(np.mean((e >= 60) & ~flagged[inside])),
+            "rotated": float(np.mean(rotated[inside])),
+            "abstained": float(np.mean(abstained[inside])),
+            "threshold_under_5": float(np.mean(e[above] < 5)) if above.any() else None,
+            "threshold_reach": float(np.mean(above)),
+        }
+    return out
+
+
 def summarise(
     errors: np.ndarray,
     vectors: np.ndarray,
@@ -99,6 +144,7 @@ def summarise(
     flagged: np.ndarray | None = None,
     rotated: np.ndarray | None = None,
     abstained: np.ndarray | None = None,
+    sources: np.ndarray | None = None,
 ) -> dict:
     """The paper's statistics of angular errors (degrees) at ground-truth up vectors.
 
@@ -108,7 +154,8 @@ def summarise(
     with ``flagged`` (bool per sample) the flagged share, the share under 5 degrees counting
     flagged answers as errors, and the inverted share among unflagged answers; with
     ``confidence`` (per sample, NaN where none) the bands and the reliability curve
-    (``reliability``); with ``rotated`` and ``abstained`` (bool per sample) their shares.
+    (``reliability``); with ``rotated`` and ``abstained`` (bool per sample) their shares; with
+    ``sources`` (source type per sample) and ``kinds``, ``by_source``.
     """
     pitch_roll = np.array([sphere.vector_to_pitch_roll(v) for v in vectors])
     grid = cell_medians(errors, pitch_roll)
@@ -129,6 +176,17 @@ def summarise(
         extra["rotated"] = float(np.mean(rotated))
     if abstained is not None:
         extra["abstained"] = float(np.mean(abstained))
+    if sources is not None and kinds is not None:
+        none = np.zeros(errors.shape, bool)
+        extra["by_source"] = by_source(
+            errors,
+            sources,
+            kinds,
+            np.zeros(errors.shape) if confidence is None else np.nan_to_num(confidence, nan=0.0),
+            none if flagged is None else flagged,
+            none if rotated is None else rotated,
+            none if abstained is None else abstained,
+        )
     return {
         **extra,
         "count": int(errors.size),
@@ -183,11 +241,36 @@ def cell_medians(errors: np.ndarray, pitch_roll: np.ndarray) -> np.ndarray:
     return grid
 
 
-def image_paths(folders: list[Path], split: str) -> list[tuple[Path, str]]:
-    """(image, kind) of the ``folders``; with ``split`` validation/train, the SOURCES.tsv
-    split of them (``datasets.split_real``) with their indoor/outdoor kinds (kind "all"
-    otherwise); ``selection``: the training split's selection fold (``datasets.selection_fold``),
-    for choosing parameters without the validation split."""
+@dataclass(frozen=True)
+class EvalSource:
+    """One upright panorama to evaluate: its name, indoor/outdoor ``kind``, source type and
+    a loader of its RGB pixels."""
+
+    name: str
+    kind: str
+    source_type: str
+    load: Callable[[], np.ndarray]
+
+
+def synthetic_sources(count: int) -> list[EvalSource]:
+    """``count`` synthetic scenes no model trained on (seeds from ``EVAL_SCENES``, outdoor
+    and indoor in turn, 1024x512), source type ``render``."""
+    out = []
+    for k in range(count):
+        kind = "indoor" if k % 2 else "outdoor"
+        seed = EVAL_SCENES + k
+        load = functools.partial(lambda s, t: generate(s, height=512, kind=t).rgb, seed, kind)
+        out.append(EvalSource(f"synthetic-{seed}", kind, "render", load))
+    return out
+
+
+def image_paths(folders: list[Path], split: str) -> list[tuple[Path, str, str]]:
+    """(image, kind, source type) of the ``folders``; with ``split`` validation/train, the
+    SOURCES.tsv split of them (``datasets.split_real``) with their indoor/outdoor kinds and
+    source types (both "all" otherwise); ``selection``: the training split's selection fold
+    (``datasets.selection_fold``), for choosing parameters without the validation split;
+    ``held-out``: that fold and the training split's ``camera/`` photos, which no model
+    trained on."""
     if split == "all":
         files = [
             p
@@ -195,15 +278,21 @@ def image_paths(folders: list[Path], split: str) -> list[tuple[Path, str]]:
             for p in sorted(folder.iterdir())
             if p.suffix.lower() in IMAGE_SUFFIXES
         ]
-        return [(p, "all") for p in files]
+        return [(p, "all", "all") for p in files]
     train, val = split_real(real_panoramas(*folders))
-    chosen = {"validation": val, "train": train, "selection": selection_fold(train)[1]}[split]
-    return [(p.path, p.kind) for p in chosen]
+    select = selection_fold(train)[1]
+    camera = [p for p in train if p.group.startswith("camera:") and p not in select]
+    chosen = {"validation": val, "train": train, "selection": select, "held-out": select + camera}
+    return [(p.path, p.kind, p.source_type) for p in chosen[split]]
 
 
 def evaluate(args: argparse.Namespace) -> dict:
     """Run every variant on every tilted image; returns the summaries (and writes figures)."""
-    paths = image_paths([Path(folder) for folder in args.images], args.split)
+    paths = [
+        EvalSource(path.name, kind, source, functools.partial(poses.load_rgb_panorama, path))
+        for path, kind, source in image_paths([Path(folder) for folder in args.images], args.split)
+    ]
+    paths += synthetic_sources(args.synthetic)
     if not paths:
         raise ValueError(f"no images found in {args.images} (split {args.split})")
     variants = [VARIANTS[name] for name in args.variants]
@@ -216,22 +305,29 @@ def evaluate(args: argparse.Namespace) -> dict:
         if any(v.refine for v in variants)
         else None
     )
+    views = (
+        ViewJudge.from_models_dir(args.models, args.views_model, args.threads)
+        if axis is not None and args.views_model
+        else None
+    )
     # the service's engine (the manifests' names as choices), its confidence calibrated as served
-    engine = Engine(estimators, axis, calibration=ConfidenceCalibration.beside_models(args.models))
+    calibration = ConfidenceCalibration.beside_models(args.models)
+    engine = Engine(estimators, axis, calibration=calibration, views=views)
     lattice = poses.protocol_poses(args.tilts, args.poses, len(paths), args.seed)
     rows = [(variant, condition) for condition in args.conditions for variant in variants]
     fields = ("error", "cnn", "confidence", "flag", "rotated", "abstained")
     records = {row_label(v, c): {key: [] for key in fields} for v, c in rows}
-    truth, kinds, names = [], [], []
+    truth, kinds, names, sources = [], [], [], []
     jobs = [(i, k) for i in range(len(paths)) for k in range(args.poses)]
     current: tuple[int, np.ndarray] | None = None
     for i, k in tqdm(jobs, desc="eval-upright"):
         if current is None or current[0] != i:
-            current = (i, poses.load_rgb_panorama(paths[i][0]))
+            current = (i, paths[i].load())
         v = lattice[i, k]
         truth.append(v)
-        kinds.append(paths[i][1])
-        names.append(paths[i][0].name)
+        kinds.append(paths[i].kind)
+        sources.append(paths[i].source_type)
+        names.append(paths[i].name)
         upright = current[1]
         if args.tilts == "level":
             upright = poses.level_view(upright, np.random.default_rng([args.seed, i, k, 99]))
@@ -242,6 +338,7 @@ def evaluate(args: argparse.Namespace) -> dict:
                 engine, variants, condition, tilted, v, records, args.orientation, args.psi
             )
     truth_arr, kinds_arr, names_arr = np.array(truth), np.array(kinds), np.array(names)
+    sources_arr = np.array(sources)
     results = {}
     for variant, condition in rows:
         record = {
@@ -257,6 +354,7 @@ def evaluate(args: argparse.Namespace) -> dict:
             record["flag"].astype(bool),
             record["rotated"].astype(bool),
             record["abstained"].astype(bool),
+            sources_arr,
         )
     write_figures(Path(args.out), results, {label: r["error"] for label, r in records.items()})
     return results
@@ -367,6 +465,10 @@ def _percent(value: float | None) -> str:
     return "     -" if value is None else f"{100 * value:5.1f}%"
 
 
+def _share(value: float | None) -> str:
+    return _percent(value).strip()
+
+
 def format_table(results: dict) -> str:
     """The results as a fixed-width table, one row per variant (and condition); then per kind,
     per image, and the confidence bands."""
@@ -400,6 +502,15 @@ def format_table(results: dict) -> str:
         worse = r.get("worse_by_2deg")
         tail = f"; made >2 deg worse than the CNN: {100 * worse:.1f}%" if worse is not None else ""
         lines.append(f"  {label}: {kinds}{tail}")
+    for label, r in results.items():
+        for group, g in r.get("by_source", {}).items():
+            lines.append(
+                f"  {label} | {group}: n {g['count']}, <5 {_share(g['under_5'])}, side "
+                f"{_share(g['sideways'])}, updn {_share(g['upside_down'])}, wrong axis unflagged "
+                f"{_share(g['wrong_axis_unflagged'])}, rot {_share(g['rotated'])}, abst "
+                f"{_share(g['abstained'])}; at {PUBLISHED_THRESHOLD:.2f}: "
+                f"{_share(g['threshold_under_5'])} <5, reached by {_share(g['threshold_reach'])}"
+            )
     images = sorted({name for r in results.values() for name in r.get("by_image", {})})
     if images:
         lines.append("share under 5 deg per image (columns: the variants above, in order)")
@@ -420,18 +531,34 @@ def format_table(results: dict) -> str:
     return "\n".join(lines)
 
 
+def condition_name(text: str) -> str:
+    """A ``--conditions`` value: a condition's name, or ``scene+capture``."""
+    try:
+        conditions.split_condition(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from exc
+    return text
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register ``eval-upright`` on the CLI."""
     p = sub.add_parser("eval-upright", help="upright accuracy on tilted copies of a folder")
     p.add_argument("--images", nargs="+", required=True, help="folders of upright panoramas")
     p.add_argument(
         "--split",
-        choices=["all", "validation", "train", "selection"],
+        choices=["all", "validation", "train", "selection", "held-out"],
         default="all",
         help="with a SOURCES.tsv in each folder: evaluate only that split (selection: the "
-        "training split's selection fold)",
+        "training split's selection fold; held-out: it and the training split's camera/ "
+        "photos, which no model trained on)",
     )
     p.add_argument("--poses", type=int, default=112, help="poses (or level views) per image")
+    p.add_argument(
+        "--synthetic",
+        type=int,
+        default=0,
+        help="synthetic scenes no model trained on, evaluated too (source type render)",
+    )
     p.add_argument(
         "--tilts",
         choices=poses.TILT_PROTOCOLS,
@@ -469,12 +596,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--conditions",
         nargs="+",
-        choices=conditions.CONDITIONS,
+        type=condition_name,
         default=["none"],
-        help="capture conditions, each a row per variant (service.evaluation.conditions)",
+        help="capture conditions, each a row per variant: "
+        f"{', '.join(conditions.CONDITIONS)}, or scene+capture (service.evaluation.conditions)",
     )
     p.add_argument("--models", default=str(DEFAULT_MODELS_DIR))
     p.add_argument("--axis-model", default=DEFAULT_AXIS_MODEL, help="AxisUp manifest name")
+    p.add_argument(
+        "--views-model",
+        default=DEFAULT_VIEWS_MODEL,
+        help="the views model's manifest name ('' for AxisUp alone)",
+    )
     p.add_argument("--threads", type=int, default=0)
     p.add_argument("--seed", type=int, default=12345)
     p.add_argument("--out", default="eval-upright")

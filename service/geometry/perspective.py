@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -10,6 +11,7 @@ from service.geometry.resample import (
     KERNEL_REACH,
     Interpolation,
     check_equirect,
+    direction_pixels,
     interpolation_flag,
     pad_for_sampling,
     remap,
@@ -54,6 +56,20 @@ def perspective_pixel_to_direction(
     return ray @ rot.T
 
 
+@functools.lru_cache(maxsize=16)
+def camera_rays(fov_deg: float, out_hw: tuple[int, int]) -> np.ndarray:
+    """(H, W, 3) float32 unit rays of a view's pixels in its own frame (``rotation = I`` of
+    ``perspective_pixel_to_direction``), computed once per field of view and size, read-only."""
+    out_h, out_w = int(out_hw[0]), int(out_hw[1])
+    if out_h < 1 or out_w < 1:
+        raise ValueError(f"out_hw must be positive. Got {out_hw}.")
+    rows, cols = np.mgrid[0:out_h, 0:out_w]
+    rays = perspective_pixel_to_direction(cols, rows, np.eye(3), fov_deg, out_w, out_h)
+    rays = rays.astype(np.float32)
+    rays.flags.writeable = False
+    return rays
+
+
 def perspective_map(
     rotation: np.ndarray,
     fov_deg: float,
@@ -63,7 +79,8 @@ def perspective_map(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Source (column, row), float32 (H_out, W_out) each, of every pixel of a pinhole view
     (see ``perspective_pixel_to_direction``) in an ``in_hw`` panorama padded by ``pad`` pixels
-    (see ``pad_for_sampling``), ready for ``cv2.remap``."""
+    (see ``pad_for_sampling``), ready for ``cv2.remap``; in float64 (for maps made once and
+    cached, as the line detection's; ``fast_perspective_map`` for a view's own)."""
     out_h, out_w = int(out_hw[0]), int(out_hw[1])
     if out_h < 1 or out_w < 1:
         raise ValueError(f"out_hw must be positive. Got {out_hw}.")
@@ -73,14 +90,34 @@ def perspective_map(
     return (u + pad).astype(np.float32), (r + pad).astype(np.float32)
 
 
-def perspective_view(
-    image: np.ndarray,
+def fast_perspective_map(
     rotation: np.ndarray,
+    fov_deg: float,
+    out_hw: tuple[int, int],
+    in_hw: tuple[int, int],
+    pad: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``perspective_map`` in float32, for views cut once each: the ``camera_rays`` turned by
+    ``rotation``, their pixels as the rotation core finds them (``direction_pixels``, within
+    0.01 degrees)."""
+    rays = camera_rays(float(fov_deg), (int(out_hw[0]), int(out_hw[1])))
+    d = rays.reshape(-1, 3) @ check_rotation(rotation).T.astype(np.float32)
+    components = (
+        np.ascontiguousarray(c).reshape(rays.shape[:2]) for c in (-d[:, 0], d[:, 1], d[:, 2])
+    )
+    return direction_pixels(*components, in_hw, pad)
+
+
+def perspective_views(
+    image: np.ndarray,
+    rotations: np.ndarray,
     fov_deg: float,
     out_hw: tuple[int, int],
     interpolation: Interpolation = "bilinear",
 ) -> np.ndarray:
-    """A pinhole view (H_out, W_out[, C]) of an equirectangular ``image``, same dtype.
+    """Pinhole views (N, H_out, W_out[, C]) of an equirectangular ``image`` for (N, 3, 3)
+    ``rotations``, same dtype; the image is padded once for all of them, each view's map made
+    by ``fast_perspective_map``.
 
     out(u, r) = image(d(u, r)) with d from ``perspective_pixel_to_direction``; samples wrap
     across the seam and the poles like ``rotate``.
@@ -88,5 +125,24 @@ def perspective_view(
     check_equirect(image)
     flag = interpolation_flag(interpolation)
     pad = KERNEL_REACH[interpolation]
-    maps = perspective_map(rotation, fov_deg, out_hw, image.shape[:2], pad)
-    return remap(pad_for_sampling(image, pad), maps, flag)
+    padded = pad_for_sampling(image, pad)
+    return np.stack(
+        [
+            remap(
+                padded, fast_perspective_map(rotation, fov_deg, out_hw, image.shape[:2], pad), flag
+            )
+            for rotation in rotations
+        ]
+    )
+
+
+def perspective_view(
+    image: np.ndarray,
+    rotation: np.ndarray,
+    fov_deg: float,
+    out_hw: tuple[int, int],
+    interpolation: Interpolation = "bilinear",
+) -> np.ndarray:
+    """A pinhole view (H_out, W_out[, C]) of an equirectangular ``image``, same dtype
+    (``perspective_views`` of one rotation)."""
+    return perspective_views(image, np.asarray(rotation)[None], fov_deg, out_hw, interpolation)[0]

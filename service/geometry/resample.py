@@ -123,12 +123,9 @@ def _map_rows(
 
     Source direction s = q @ d(lam, phi) = cos(phi) * (q0 cos(lam) - q1 sin(lam)) + q2 sin(phi),
     with q0, q1, q2 the columns of q = R^T: separable in (lat, lon), so each component is one
-    broadcast multiply-add. The angles come from OpenCV's SIMD ``phase`` and ``magnitude``
-    (within 0.01 degrees; 0.05 pixel at 4096 columns, below the 1/32-pixel steps of the
-    fixed-point maps): the source longitude plus pi is the angle of (-x, y), in [0, 2 pi);
-    the colatitude is the angle of (z, hypot(x, y)), in [0, pi], accurate at the poles.
+    broadcast multiply-add; the pixels from ``direction_pixels`` (0.05 pixel at 4096 columns,
+    below the 1/32-pixel steps of the fixed-point maps).
     """
-    in_h, in_w = in_hw
     lam = longitudes(out_w)
     cos_lam, sin_lam = np.cos(lam), np.sin(lam)
     cos_phi = np.cos(phi_rows).astype(np.float32)[:, None]
@@ -139,7 +136,18 @@ def _map_rows(
         component = np.multiply(cos_phi, column_term[None, :])
         component += np.float32(sign * q[k, 2]) * sin_phi
         components.append(component)
-    minus_x, y, z = components
+    return direction_pixels(*components, in_hw, pad)
+
+
+def direction_pixels(
+    minus_x: np.ndarray, y: np.ndarray, z: np.ndarray, in_hw: tuple[int, int], pad: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Source (column, row), float32, of directions given by their components -x, y and z
+    (float32 arrays of one shape) in an ``in_hw`` panorama padded by ``pad``: the longitude
+    plus pi is the angle of (-x, y), in [0, 2 pi), the colatitude the angle of
+    (z, hypot(x, y)), in [0, pi], accurate at the poles (OpenCV's SIMD ``phase`` and
+    ``magnitude``, within 0.01 degrees)."""
+    in_h, in_w = in_hw
     map_u = cv2.phase(minus_x, y)  # source longitude + pi
     map_u *= np.float32(in_w / (2.0 * np.pi))
     map_u += np.float32(pad - 0.5)

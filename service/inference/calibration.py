@@ -2,9 +2,10 @@
 
 ``models/confidence.json`` holds, for each kind of answer (``pipeline.upright.answer_kind``:
 ``refined``, the lines found the vertical; ``line_free``, the CNN's horizon views answered,
-sharpened by a weak vertical or horizon lines or not), a monotone table of (raw score, share
-of answers under 5 degrees) fitted by isotonic regression on training-split poses and
-synthetic scenes (``upright360 calibrate-confidence``).
+sharpened by a weak vertical or horizon lines or not; ``disputed``, AxisUp and the views chose
+other axes), a monotone table of (raw score, share of answers under 5 degrees) fitted by
+isotonic regression on training-split poses and synthetic scenes (``upright360
+calibrate-confidence``).
 ``confidence`` in the API is that share: an answer with confidence 0.95 was under 5 degrees
 in about 95% of such cases.
 
@@ -22,10 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-KINDS = ("refined", "line_free")  # pipeline.upright.answer_kind
+KINDS = ("refined", "line_free", "disputed")  # pipeline.upright.answer_kind
 PRIOR_SECTIONS = ("upright",)  # orientation priors that may have tables of their own
 DEFAULT_CALIBRATION = "confidence.json"
 MIN_BLOCK_ANSWERS = 20  # answers behind each value of a table (chosen on training-side data)
+PUBLISHED_THRESHOLD = 0.95  # the confidence from which answers are published as 99% under 5 deg
 
 
 def isotonic(
@@ -35,7 +37,9 @@ def isotonic(
     violators): (knot scores, fitted values), one knot per pooled block, at its mean score.
     A block of fewer than ``min_count`` answers is then pooled with the block below it (the
     lowest with the one above), from the top down, so that no value is the share of a
-    handful: a few right answers at the top would otherwise be given 1.0."""
+    handful: a few right answers at the top would otherwise be given 1.0. Fewer than
+    ``min_count`` answers in all give one value, their right answers' share of ``min_count``
+    (the missing ones counted wrong): a lower bound where there is too little to tell."""
     order = np.argsort(scores, kind="stable")
     x, y = np.asarray(scores, float)[order], np.asarray(outcomes, float)[order]
     blocks: list[list[float]] = []  # [sum of y, count, sum of x]
@@ -54,7 +58,7 @@ def isotonic(
         del blocks[low + 1]
         i = low
     knots = np.array([b[2] / b[1] for b in blocks])
-    values = np.array([b[0] / b[1] for b in blocks])
+    values = np.array([b[0] / max(b[1], min_count) for b in blocks])  # only a lone block is short
     return knots, values
 
 

@@ -24,6 +24,7 @@ from service.inference.depth import DepthPrediction
 from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL, load_manifest
 from service.inference.sessions import CPU, DEFAULT_PROVIDERS, Providers, provider_names
 from service.inference.upright import UprightEstimator
+from service.inference.views import DEFAULT_VIEWS_MODEL, ViewJudge
 from service.pipeline.depth import DEFAULT_THRESHOLD_DEG, PipelineResult, run_pipeline
 from service.pipeline.metric import DEFAULT_CAMERA_HEIGHT_M
 from service.pipeline.orientation import DEFAULT_ORIENTATION, centred_on, orientation_prior
@@ -36,12 +37,14 @@ UPRIGHT_CHOICES = ("vectorup", "anglesup")
 
 @dataclass(frozen=True)
 class ModelNames:
-    """Manifest names (files ``<name>.json`` in the models folder) behind each choice."""
+    """Manifest names (files ``<name>.json`` in the models folder) behind each choice;
+    ``views`` empty: no second opinion on the axis."""
 
     vectorup: str = DEFAULT_UPRIGHT_MODEL
     anglesup: str = "upright-angles"
     axis: str = DEFAULT_AXIS_MODEL
     depth: str = "depth"
+    views: str = DEFAULT_VIEWS_MODEL
 
 
 @dataclass(frozen=True)
@@ -99,10 +102,10 @@ def parse_upright_vector(text: str | None) -> np.ndarray | None:
 
 class Engine:
     """Upright estimators by choice name, the AxisUp that decides their axis and sign (needed
-    for the refinement), depth models by name (``depth``: the default one, named
-    ``default_depth``; ``depth_models``: others), the confidence calibration (loaded from
-    ``confidence.json`` beside the models when there is one), the execution providers the
-    sessions run on, and the threads they use.
+    for the refinement) and the views model that gives a second opinion on it (optional), depth
+    models by name (``depth``: the default one, named ``default_depth``; ``depth_models``:
+    others), the confidence calibration (loaded from ``confidence.json`` beside the models
+    when there is one), the execution providers the sessions run on, and the threads they use.
 
     ``image_threads``: threads of one full-size resampling (0: all cores). The engine's two
     helper threads detect a request's line segments while the CNN runs, and run the second half
@@ -119,9 +122,11 @@ class Engine:
         depth_models: Mapping[str, DepthModel] | None = None,
         default_depth: str = "depth",
         providers: Sequence[str] = DEFAULT_PROVIDERS,
+        views: ViewJudge | None = None,
     ) -> None:
         self.upright = dict(upright)
         self.axis = axis
+        self.views = views
         self.calibration = calibration
         self.depth = depth
         self.default_depth = default_depth
@@ -156,7 +161,7 @@ class Engine:
         ``perspective``: how perspective depth models see a panorama."""
         names = names or ModelNames()
         providers = Providers(provider_names(providers.names), providers.options)
-        wanted = [*UPRIGHT_CHOICES, "axis"]
+        wanted = [*UPRIGHT_CHOICES, "axis", *(["views"] if names.views else [])]
         manifests = {
             choice: load_manifest(Path(models_dir) / f"{getattr(names, choice)}.json")
             for choice in wanted
@@ -175,6 +180,7 @@ class Engine:
             c: UprightEstimator(manifests[c], upright_threads, providers) for c in UPRIGHT_CHOICES
         }
         axis = AxisClassifier(manifests["axis"], upright_threads, providers)
+        views = ViewJudge(manifests["views"], upright_threads, providers) if names.views else None
         calibration = ConfidenceCalibration.beside_models(models_dir)
         perspective = perspective or PerspectiveOptions(threads=image_threads)
         loaded = {
@@ -184,7 +190,15 @@ class Engine:
         default = depth_model_name(names.depth)
         depth = loaded.pop(default, None)
         return cls(
-            upright, axis, depth, image_threads, calibration, loaded, default, providers.names
+            upright,
+            axis,
+            depth,
+            image_threads,
+            calibration,
+            loaded,
+            default,
+            providers.names,
+            views,
         )
 
     def estimator(self, choice: str) -> UprightEstimator:
@@ -220,6 +234,7 @@ class Engine:
             calibration=self.calibration,
             orientation=prior,
             valid=valid,
+            views_model=self.views,
         )
 
     def estimate_depth(
@@ -313,6 +328,8 @@ class Engine:
             estimator.estimate(blank)
         if self.axis is not None:
             self.axis.decide(blank)
+        if self.views is not None:
+            self.views.judge(blank, np.eye(3))
         for model in self.depth_models.values():
             model.predict(blank)
 
@@ -325,6 +342,8 @@ class Engine:
         out = {name: e.manifest.to_json() for name, e in self.upright.items()}
         if self.axis is not None:
             out["axis"] = self.axis.manifest.to_json()
+        if self.views is not None:
+            out["views"] = self.views.manifest.to_json()
         if self.depth is not None:
             depth = self.depth.manifest.to_json()
             views = self.depth.describe().get("views", 1)

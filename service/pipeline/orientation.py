@@ -17,10 +17,15 @@ mostly a bias of that scene: a mixture of a small core and a wide tail (``ErrorM
 posterior is that of the core (``OrientationPrior.core_posterior``): whether the camera is
 tilted as the CNN says, or level with the CNN off, is then seldom clear.
 
+A second opinion on a frame's axes, the views' (``service.inference.views``), enters as a
+factor of its own: exp(b E) with E the views' summed log probabilities and b the power fitted
+for it (its manifest's ``evidence_power``), so that the posterior is P^power exp(b E) p(u).
+
 Under ``upright`` the answer *abstains* when the posterior of the chosen candidate is below
-``abstain_below`` and it lies ``level_deg`` or more from the input's +z (nearer, acting on it
-and leaving the panorama as it is differ by less than that): the panorama is then best left
-as it is (``/pipeline`` does not rotate it).
+``abstain_below``, or when the two opinions disagree on the axis (each one's own choice
+differs), and it lies ``level_deg`` or more from the input's +z (nearer, acting on it and
+leaving the panorama as it is differ by less than that): the panorama is then best left as it
+is (``/pipeline`` does not rotate it).
 The parameters were chosen on training-side data (``docs/results.md``, the orientation prior).
 
 ``metadata``: where the file gives the camera's pose (Photo Sphere XMP, an IMU's), the same
@@ -101,15 +106,25 @@ class OrientationPrior:
         gauss = np.exp(-0.5 * (tilt / math.radians(self.sigma_deg)) ** 2) / self._norm
         return (1.0 - self.floor) * gauss + self.floor / (4.0 * math.pi)
 
-    def posterior(self, candidates: np.ndarray, probabilities: np.ndarray) -> np.ndarray:
+    def posterior(
+        self,
+        candidates: np.ndarray,
+        probabilities: np.ndarray,
+        views: np.ndarray | None = None,
+    ) -> np.ndarray:
         """The posterior over ``candidates`` (k, 3), unit up vectors in the input's frame,
-        given the evidence's ``probabilities`` (k,) for them: P^power p(u), normalised. The
-        ``any`` prior gives back the probabilities as they are."""
+        given the evidence's ``probabilities`` (k,) for them and, when given, the views'
+        weighed log evidence ``views`` (k,; b E): P^power exp(b E) p(u), normalised. The
+        ``any`` prior without views gives back the probabilities as they are."""
         probabilities = np.asarray(probabilities, float)
-        if self.uniform and self.evidence_power == 1.0:
+        if views is None and self.uniform and self.evidence_power == 1.0:
             return probabilities / probabilities.sum()
-        weights = np.power(np.clip(probabilities, 1e-12, 1.0), self.evidence_power)
-        weights = weights * self.density(candidates)
+        log_weights = self.evidence_power * np.log(np.clip(probabilities, 1e-12, 1.0))
+        if views is not None:
+            log_weights = log_weights + np.asarray(views, float)
+        if not self.uniform:
+            log_weights = log_weights + np.log(self.density(candidates))
+        weights = np.exp(log_weights - log_weights.max())
         return weights / weights.sum()
 
     def core_posterior(self, up: np.ndarray, errors: ErrorModel = LINE_FREE_ERRORS) -> float:
@@ -136,10 +151,12 @@ class OrientationPrior:
         the same for every answer, and left out)."""
         return axis_probability if self.uniform else axis_probability * self.core_posterior(up)
 
-    def abstains(self, posterior: float, up: np.ndarray) -> bool:
-        """Whether an answer ``up`` of this posterior is too unsure to act on."""
+    def abstains(self, posterior: float, up: np.ndarray, disputed: bool = False) -> bool:
+        """Whether an answer ``up`` of this posterior, its opinions ``disputed`` or not, is
+        too unsure to act on (a prior that never abstains ignores the dispute too)."""
         tilt = math.degrees(math.acos(float(np.clip(np.asarray(up, float)[2], -1.0, 1.0))))
-        return posterior < self.abstain_below and tilt >= self.level_deg
+        unsure = posterior < self.abstain_below or (disputed and self.abstain_below > 0)
+        return unsure and tilt >= self.level_deg
 
 
 PRIORS = {
