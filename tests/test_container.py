@@ -1,8 +1,9 @@
 """The container, built from the Dockerfile and served as docker-compose.yml runs it.
 
 Podman (Debian's) builds the image and runs it with the compose service's settings: its
-environment, a read-only root filesystem with a tmpfs on /tmp, its CPU and memory limits, the
-image's non-root user. A panorama sent to /pipeline must come back levelled, with its depth.
+environment, a read-only root filesystem with a tmpfs on /tmp, its named volumes (the video
+jobs' tmpfs) made with their driver options, its CPU and memory limits, the image's non-root
+user. A panorama sent to /pipeline must come back levelled, with its depth.
 No image registry is reachable here, so the base image the Dockerfile names (Debian bookworm)
 is made from Debian's own packages when it is missing (debootstrap, trimmed like Debian's slim
 image; the machine's CA bundle goes in beside it, named by pip's configuration, so that the
@@ -28,10 +29,12 @@ import numpy as np
 import pytest
 import yaml
 
+from service.api.client import UprightClient
 from service.evaluation.depth_metrics import image_metrics
 from service.geometry import resample, sphere
-from service.io import codecs
+from service.io import codecs, spherical
 from service.synthetic import generate
+from tests import hostile_video
 from tests.conftest import ROOT
 from tests.server import free_port, wait_until_ready
 
@@ -115,10 +118,25 @@ def image(tmp_path_factory, request) -> str:
     return IMAGE
 
 
+def tmpfs_mount(compose: dict, mount: str) -> str:
+    """Podman's ``--mount`` for one of the service's named volumes, a tmpfs as compose makes it
+    from the volume's ``driver_opts`` (podman 4.3 takes no size in a volume's own options):
+    its size and mode, owned by the image's user where compose names a uid."""
+    volume, target = mount.split(":")[:2]
+    opts = compose["volumes"][volume]["driver_opts"]
+    assert opts["type"] == "tmpfs", f"the test makes tmpfs volumes only, not {opts['type']}"
+    given = dict(item.split("=") for item in opts["o"].split(","))
+    parts = [f"type=tmpfs,destination={target}", f"tmpfs-size={given['size']}"]
+    parts += [f"tmpfs-mode={given['mode']}"] if "mode" in given else []
+    parts += ["U=true"] if "uid" in given else []  # chowned to the container's user (10001)
+    return ",".join(parts)
+
+
 @pytest.fixture(scope="module")
 def served(image) -> Iterator[tuple[str, str]]:
     """The image run as compose runs it; yields (base URL, container name)."""
-    service = yaml.safe_load((ROOT / "docker-compose.yml").read_text())["services"]["upright360"]
+    compose = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
+    service = compose["services"]["upright360"]
     limits = service["deploy"]["resources"]["limits"]
     options = ["--read-only"] if service.get("read_only") else []
     for mount in service.get("tmpfs", []):
@@ -128,6 +146,8 @@ def served(image) -> Iterator[tuple[str, str]]:
     options += ["--cpus", str(limits["cpus"]), "--memory", str(limits["memory"])]
     port = free_port()
     name = f"upright360-test-{port}"
+    for mount in service.get("volumes", []):
+        options += ["--mount", tmpfs_mount(compose, mount)]
     podman("run", "-d", "--name", name, *LIMITS, *options, "-p", f"127.0.0.1:{port}:8000", image)
     url = f"http://127.0.0.1:{port}"
 
@@ -167,5 +187,18 @@ def test_the_container_runs_as_a_user_on_a_read_only_root(served):
     assert podman("exec", name, "id", "-u").stdout.strip() == "10001"
     assert podman("exec", name, "touch", "/app/written", check=False).returncode != 0
     assert podman("exec", name, "touch", "/tmp/written", check=False).returncode == 0
+    assert podman("exec", name, "touch", "/jobs/written", check=False).returncode == 0
     models = httpx.get(f"{served[0]}/models", timeout=30).json()
     assert models["execution_providers"] == ["CPUExecutionProvider"]
+
+
+def test_the_container_levels_a_video_in_its_jobs_volume(served, tmp_path):
+    url, name = served
+    clip = hostile_video.good_video(tmp_path / "clip.mp4", seconds=1.0)
+    with UprightClient(url) as client:
+        job = client.submit_video(clip, key_interval=5)
+        done = client.wait(job.id, poll_s=0.5)
+        assert done.state == "done" and done.summary.levelled_frames == 15
+        levelled = client.download(job.id, "video", tmp_path / "levelled.mp4")
+        assert spherical.read_spherical(levelled).whole_sphere
+        assert podman("exec", name, "ls", f"/jobs/{job.id}").returncode == 0  # the volume holds it
