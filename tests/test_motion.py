@@ -49,9 +49,10 @@ def test_rotation_log_and_interpolation_follow_the_axis_and_angle():
             assert abs(abs(log / np.linalg.norm(log) @ axis) - 1.0) < 1e-6
     start = random_rotation(np.random.default_rng(1))
     turn = sphere.axis_angle_matrix(axis, math.radians(60.0))
-    halfway = motion.interpolate_rotation(start, turn @ start, 0.5)
+    relative = motion.rotation_log((turn @ start) @ start.T)  # from start to turn @ start
+    halfway = motion.rotation_exp(0.5 * relative) @ start
     assert angle_between(halfway, sphere.axis_angle_matrix(axis, math.radians(30)) @ start) < 1e-6
-    assert angle_between(motion.interpolate_rotation(start, turn @ start, 1.0), turn @ start) < 1e-6
+    assert angle_between(motion.rotation_exp(relative) @ start, turn @ start) < 1e-6
 
 
 def test_slerp_moves_along_the_great_circle_at_a_steady_rate():

@@ -460,7 +460,7 @@ def test_perspective_view_samples_the_panorama():
         sphere.align_rotation([1, 0, 0]),
     ]
     for rotation in (np.eye(3), *rotations):
-        view = perspective.perspective_view(image, rotation, 100.0, (40, 48))
+        view = perspective.perspective_views(image, rotation[None], 100.0, (40, 48))[0]
         cols, rows = np.meshgrid(np.arange(48), np.arange(40))
         d_view = perspective.perspective_pixel_to_direction(cols, rows, rotation, 100.0, 48, 40)
         want = (d_view + 1.0) * 100.0
@@ -470,8 +470,7 @@ def test_perspective_view_samples_the_panorama():
 
 def test_the_fast_map_of_a_view_is_the_exact_one_within_a_twentieth_of_a_pixel():
     """``fast_perspective_map`` (float32, OpenCV's phase) against ``perspective_map``
-    (float64), for views looking anywhere, a pole and the seam included; several views of
-    ``perspective_views`` are each the one ``perspective_view`` cuts."""
+    (float64), for views looking anywhere, a pole and the seam included."""
     in_hw = (512, 1024)
     rotations = [
         sphere.align_rotation(sphere.pitch_roll_to_vector(p, r)).T
@@ -483,12 +482,6 @@ def test_the_fast_map_of_a_view_is_the_exact_one_within_a_twentieth_of_a_pixel()
         du = np.abs(exact[0] - fast[0])
         du = np.minimum(du, in_hw[1] - du)  # the seam: a whole turn apart is the same place
         assert du.max() < 0.05 and np.abs(exact[1] - fast[1]).max() < 0.05
-    image = np.random.default_rng(2).integers(0, 256, (*in_hw, 3), dtype=np.uint8)
-    many = perspective.perspective_views(image, np.stack(rotations), 90.0, (32, 32))
-    for view, rotation in zip(many, rotations, strict=True):
-        np.testing.assert_array_equal(
-            view, perspective.perspective_view(image, rotation, 90.0, (32, 32))
-        )
 
 
 def test_threads_change_the_threads_not_the_result():

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from service.geometry import sphere, view_sets
-from service.geometry.perspective import perspective_pixel_to_direction, perspective_view
+from service.geometry.perspective import perspective_pixel_to_direction, perspective_views
 from service.geometry.view_sets import DEFAULT_FOV_DEG, ViewSet
 
 
@@ -87,7 +87,7 @@ def test_cut_views_are_the_perspective_views_of_the_core():
     cut, source = view_sets.cut_views(image, views)
     assert source is image  # not denser than the views: cut as it is
     for k in range(6):
-        expected = perspective_view(image, views.rotations[k], 110.0, (40, 40))
+        expected = perspective_views(image, views.rotations[k][None], 110.0, (40, 40))[0]
         assert np.abs(cut[k].astype(int) - expected.astype(int)).max() <= 1
 
 

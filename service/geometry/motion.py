@@ -72,13 +72,6 @@ def rotation_exp(vector: np.ndarray) -> np.ndarray:
     return np.eye(3) if angle < 1e-12 else sphere.axis_angle_matrix(vector, angle)
 
 
-def interpolate_rotation(start: np.ndarray, end: np.ndarray, t: float) -> np.ndarray:
-    """The rotation a share ``t`` of the way from ``start`` to ``end`` along the geodesic of
-    rotations (t = 0: ``start``, 1: ``end``)."""
-    relative = rotation_log(np.asarray(end, float) @ np.asarray(start, float).T)
-    return rotation_exp(t * relative) @ start
-
-
 def slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray | float) -> np.ndarray:
     """Unit vectors a share ``t`` of the way from unit ``a`` to unit ``b`` along their great
     circle, shape (..., 3) for ``t`` of shape (...). Antipodal ends have no one great circle:

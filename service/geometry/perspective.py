@@ -134,15 +134,3 @@ def perspective_views(
             for rotation in rotations
         ]
     )
-
-
-def perspective_view(
-    image: np.ndarray,
-    rotation: np.ndarray,
-    fov_deg: float,
-    out_hw: tuple[int, int],
-    interpolation: Interpolation = "bilinear",
-) -> np.ndarray:
-    """A pinhole view (H_out, W_out[, C]) of an equirectangular ``image``, same dtype
-    (``perspective_views`` of one rotation)."""
-    return perspective_views(image, np.asarray(rotation)[None], fov_deg, out_hw, interpolation)[0]

@@ -8,7 +8,7 @@ vector, so the line segments of the panorama pin it down to a fraction of a degr
    rows so that the cost does not grow with the input; an underexposed one's levels stretched
    and lightly smoothed, so that dark captures give segments too) is sampled into pinhole
    views by the rotation core
-   (``perspective.perspective_view``); OpenCV's line segment detector finds segments in each, and
+   (``perspective.perspective_map``); OpenCV's line segment detector finds segments in each, and
    each segment's endpoints become unit directions d1, d2 in the panorama's frame. A segment
    is its great circle's unit normal n = (d1 x d2) / |d1 x d2|, weighted by its angular length.
 2. ``refine_upright``: a vertical segment has n . v = 0. Segments with |n . v0| < sin(gate)
@@ -70,7 +70,6 @@ UNDEREXPOSED_LEVEL = 128.0  # ... when its upper one is below this (under half t
 SMOOTHING_SIGMA_PX = 1.0  # Gaussian smoothing of a stretched line image (its raised noise)
 MIN_SEGMENT_PX = 12.0  # shortest segment kept, in view pixels (about 6 degrees at the centre)
 BORDER_PX = 2.0  # segments along a view's border (both ends this close to it) are dropped
-AZIMUTH_SECTORS = 8
 LINE_BIN_DEG = 5.0  # great circles through v closer than this in azimuth count as one line
 MIN_MANHATTAN_DEG = 500.0  # segment length (degrees) meeting at a room frame's horizon axes
 MIN_CONVERGING_LINES = 20  # distinct great circles through a vertical that needs no share ...
