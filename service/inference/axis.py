@@ -38,12 +38,6 @@ class AxisViews:
     first: int = 0
     sure: float = 1.0
 
-    @classmethod
-    def parse(cls, text: str) -> AxisViews:
-        """``"8"`` or ``"8:2:0.98"`` (count, first, sure)."""
-        parts = text.split(":")
-        return cls(int(parts[0]), *(int(parts[1]), float(parts[2])) if len(parts) == 3 else ())
-
 
 @dataclass(frozen=True)
 class AxisDecision:

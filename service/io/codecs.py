@@ -21,7 +21,6 @@ import OpenEXR
 from service.io import pixels
 
 DEPTH_CHANNEL = "Y"
-PNG16_MAX_METRES = 65.535
 
 
 def _bgr_to_rgb(image: np.ndarray) -> np.ndarray:
