@@ -19,7 +19,12 @@ import numpy as np
 
 from service.geometry import sphere
 from service.inference import preprocess
-from service.inference.manifest import DEFAULT_MODELS_DIR, ModelManifest, load_manifest
+from service.inference.manifest import (
+    DEFAULT_MODELS_DIR,
+    ModelManifest,
+    load_manifest,
+    manifest_path,
+)
 from service.inference.sessions import CPU, Providers, create_session, run_single_output
 
 AXES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
@@ -103,7 +108,7 @@ class AxisClassifier:
         threads: int = 0,
     ) -> AxisClassifier:
         """Load ``<models_dir>/<name>.json`` and the ONNX file it names."""
-        return cls(load_manifest(Path(models_dir) / f"{name}.json"), threads)
+        return cls(load_manifest(manifest_path(models_dir, name)), threads)
 
     @property
     def input_hw(self) -> tuple[int, int]:

@@ -36,6 +36,7 @@ from service.inference.manifest import (
     ModelManifest,
     depth_output,
     load_manifest,
+    manifest_path,
 )
 from service.inference.sessions import CPU, Providers, create_session, run_outputs
 from service.io import pixels
@@ -201,7 +202,7 @@ class DepthEstimator(DepthSession):
     def from_models_dir(
         cls, models_dir: str | Path = DEFAULT_MODELS_DIR, name: str = "depth", threads: int = 0
     ) -> DepthEstimator:
-        return cls(load_manifest(Path(models_dir) / f"{name}.json"), threads)
+        return cls(load_manifest(manifest_path(models_dir, name)), threads)
 
     @property
     def input_hw(self) -> tuple[int, int]:

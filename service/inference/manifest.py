@@ -245,6 +245,11 @@ def _input_spec(spec: dict[str, Any]) -> InputSpec:
     )
 
 
+def manifest_path(models_dir: str | Path, name: str) -> Path:
+    """``<models_dir>/<name>.json``: the manifest of the model named ``name``."""
+    return Path(models_dir) / f"{name}.json"
+
+
 def load_manifest(path: str | Path) -> ModelManifest:
     """Read and check a manifest; ``ValueError`` naming the file for anything missing."""
     path = Path(path)

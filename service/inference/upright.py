@@ -27,6 +27,7 @@ from service.inference.manifest import (
     DEFAULT_UPRIGHT_MODEL,
     ModelManifest,
     load_manifest,
+    manifest_path,
 )
 from service.inference.sessions import CPU, Providers, create_session, run_single_output
 
@@ -157,7 +158,7 @@ class UprightEstimator:
         threads: int = 0,
     ) -> UprightEstimator:
         """Load ``<models_dir>/<name>.json`` and the ONNX file it names."""
-        return cls(load_manifest(Path(models_dir) / f"{name}.json"), threads)
+        return cls(load_manifest(manifest_path(models_dir, name)), threads)
 
     @property
     def input_hw(self) -> tuple[int, int]:

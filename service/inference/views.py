@@ -33,7 +33,12 @@ import numpy as np
 from service.geometry import perspective, view_sets
 from service.inference import preprocess
 from service.inference.axis import AXES, axis_permutation
-from service.inference.manifest import DEFAULT_MODELS_DIR, ModelManifest, load_manifest
+from service.inference.manifest import (
+    DEFAULT_MODELS_DIR,
+    ModelManifest,
+    load_manifest,
+    manifest_path,
+)
 from service.inference.sessions import CPU, Providers, create_session, run_single_output
 from service.io import pixels
 
@@ -158,7 +163,7 @@ class ViewJudge:
         threads: int = 0,
     ) -> ViewJudge:
         """Load ``<models_dir>/<name>.json`` and the ONNX file it names."""
-        return cls(load_manifest(Path(models_dir) / f"{name}.json"), threads)
+        return cls(load_manifest(manifest_path(models_dir, name)), threads)
 
     @property
     def size(self) -> int:

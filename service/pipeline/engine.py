@@ -21,7 +21,12 @@ from service.geometry import resample, sphere
 from service.inference.axis import DEFAULT_AXIS_MODEL, AxisClassifier
 from service.inference.calibration import ConfidenceCalibration
 from service.inference.depth import DepthPrediction
-from service.inference.manifest import DEFAULT_MODELS_DIR, DEFAULT_UPRIGHT_MODEL, load_manifest
+from service.inference.manifest import (
+    DEFAULT_MODELS_DIR,
+    DEFAULT_UPRIGHT_MODEL,
+    load_manifest,
+    manifest_path,
+)
 from service.inference.sessions import CPU, DEFAULT_PROVIDERS, Providers, provider_names
 from service.inference.upright import UprightEstimator
 from service.inference.views import DEFAULT_VIEWS_MODEL, ViewJudge
@@ -86,7 +91,7 @@ def depth_manifest_path(models_dir: str | Path, entry: str) -> Path:
     ``models_dir``."""
     if entry.endswith(".json"):
         return Path(entry)
-    return Path(models_dir) / f"{entry}.json"
+    return manifest_path(models_dir, entry)
 
 
 def parse_upright_vector(text: str | None) -> np.ndarray | None:
@@ -163,7 +168,7 @@ class Engine:
         providers = Providers(provider_names(providers.names), providers.options)
         wanted = [*UPRIGHT_CHOICES, "axis", *(["views"] if names.views else [])]
         manifests = {
-            choice: load_manifest(Path(models_dir) / f"{getattr(names, choice)}.json")
+            choice: load_manifest(manifest_path(models_dir, getattr(names, choice)))
             for choice in wanted
         }
         entries = [names.depth, *depth_models] if with_depth else []
