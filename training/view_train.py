@@ -41,6 +41,7 @@ from service.inference.views import (
     on_frame_axes,
 )
 from service.io import pixels
+from service.pipeline.orientation import softmax
 from service.synthetic import generate
 from training.backbone import pretrained_lite
 from training.export import export_onnx, input_spec
@@ -163,8 +164,7 @@ def fit_first_sure(
     confirmed = np.zeros((len(truth), len(AXES)))  # each axis's posterior from its first faces
     for axis in range(len(AXES)):
         z = power * log_evidence(per_view[:, list(first_faces(axis))])
-        weights = np.exp(z - z.max(axis=1, keepdims=True))
-        confirmed[:, axis] = weights[:, axis] / weights.sum(axis=1)
+        confirmed[:, axis] = softmax(z)[:, axis]
     rows = np.arange(len(truth))
     wrong = np.ones(confirmed.shape, bool)
     wrong[rows, truth] = False

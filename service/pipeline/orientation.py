@@ -62,6 +62,12 @@ class ErrorModel:
 LINE_FREE_ERRORS = ErrorModel(0.55, 2.0, 12.5)
 
 
+def softmax(log_weights: np.ndarray) -> np.ndarray:
+    """exp(w) normalised over the last axis, computed stably."""
+    weights = np.exp(log_weights - np.max(log_weights, axis=-1, keepdims=True))
+    return weights / weights.sum(axis=-1, keepdims=True)
+
+
 @dataclass(frozen=True)
 class OrientationPrior:
     """A prior over the camera's up vector and the evidence's tempering (module docstring).
@@ -124,8 +130,7 @@ class OrientationPrior:
             log_weights = log_weights + np.asarray(views, float)
         if not self.uniform:
             log_weights = log_weights + np.log(self.density(candidates))
-        weights = np.exp(log_weights - log_weights.max())
-        return weights / weights.sum()
+        return softmax(log_weights)
 
     def core_posterior(self, up: np.ndarray, errors: ErrorModel = LINE_FREE_ERRORS) -> float:
         """The posterior that an estimate ``up`` lies in the core of its ``errors`` (the truth

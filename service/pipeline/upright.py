@@ -73,7 +73,7 @@ from service.inference.views import (
     working_image,
 )
 from service.io import pixels
-from service.pipeline.orientation import PRIORS, OrientationPrior
+from service.pipeline.orientation import PRIORS, OrientationPrior, softmax
 
 WIDE_GATE_DEG = 45.0  # the search radius of ``find_vertical`` when the usual gate finds nothing
 SURE_PROBABILITY = 0.9  # AxisUp's choice below this probability is flagged (flipped_suspect)
@@ -137,12 +137,6 @@ class SecondOpinion:
             rest = tuple(face for face in ALL_FACES if face not in first)
             evidence = evidence.merged(self.judge.judge(self.working, frame, pool, rest))
         return evidence, power * evidence.log_evidence
-
-
-def softmax(log_weights: np.ndarray) -> np.ndarray:
-    """exp(w) normalised, computed stably."""
-    weights = np.exp(log_weights - np.max(log_weights))
-    return weights / weights.sum()
 
 
 @dataclass(frozen=True)
