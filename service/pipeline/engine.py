@@ -133,7 +133,6 @@ class Engine:
         self.axis = axis
         self.views = views
         self.calibration = calibration
-        self.depth = depth
         self.default_depth = default_depth
         self.depth_models = {**({default_depth: depth} if depth else {}), **(depth_models or {})}
         self.providers = tuple(providers)
@@ -367,6 +366,11 @@ class Engine:
     def depth_unit(self, depth_model: str | None = None) -> str:
         """The unit of the depth model named ``depth_model`` (None: the default)."""
         return self.depth_model(depth_model).unit
+
+    @property
+    def depth(self) -> DepthModel | None:
+        """The default depth model, or None without one."""
+        return self.depth_models.get(self.default_depth)
 
     def depth_model(self, name: str | None = None) -> DepthModel:
         """The depth model named ``name`` (None: the default); ``InputError``
