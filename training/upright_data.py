@@ -204,10 +204,8 @@ class SelectionSamples:
         """The selection fold of the panorama folders ``data_dirs`` (each with SOURCES.tsv),
         then the training split's ``camera/`` photos."""
         train, _ = datasets.split_real(datasets.real_panoramas(*data_dirs))
-        _, select = datasets.selection_fold(train)
-        camera = [p for p in train if p.group.startswith("camera:") and p not in select]
         return cls(
-            select + camera,
+            datasets.held_out_fold(train),
             poses_per_panorama,
             condition_share,
             synthetic,

@@ -66,7 +66,7 @@ def crop_sources(args: argparse.Namespace) -> list[CropSource]:
     sources = []
     for fold, panoramas in folds.items():
         for p in panoramas:
-            part = "camera" if p.group.startswith("camera:") else fold
+            part = "camera" if datasets.from_camera_folder(p) else fold
             count = args.captures if part == "fit" else args.held_out_captures
             sources.append(CropSource(p.path.name, part, p.kind, count, lambda p=p: real(p)))
     for i in range(args.synthetic):

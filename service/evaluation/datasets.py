@@ -129,6 +129,18 @@ def selection_fold(
     return [p for p in train if p not in select], select
 
 
+def from_camera_folder(panorama: RealPanorama) -> bool:
+    """Whether ``panorama`` is one of ``camera/``'s photos (its group is a ``camera:`` place)."""
+    return panorama.group.startswith("camera:")
+
+
+def held_out_fold(train: list[RealPanorama]) -> list[RealPanorama]:
+    """The training panoramas no model trains on: the selection fold (``selection_fold``),
+    then ``camera/``'s photos of the training split outside it."""
+    select = selection_fold(train)[1]
+    return select + [p for p in train if from_camera_folder(p) and p not in select]
+
+
 def training_folds(*folders: str | Path) -> dict[str, list[RealPanorama]]:
     """The training split of the real panoramas in ``folders``, by fold: ``fit`` and
     ``selection`` (``selection_fold``); the validation split is not returned."""

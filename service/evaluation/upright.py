@@ -43,7 +43,12 @@ import numpy as np
 from tqdm import tqdm
 
 from service.evaluation import conditions, plots, poses
-from service.evaluation.datasets import real_panoramas, selection_fold, split_real
+from service.evaluation.datasets import (
+    held_out_fold,
+    real_panoramas,
+    selection_fold,
+    split_real,
+)
 from service.geometry import sphere
 from service.inference.axis import DEFAULT_AXIS_MODEL, AxisClassifier
 from service.inference.calibration import PUBLISHED_THRESHOLD, ConfidenceCalibration
@@ -280,9 +285,12 @@ def image_paths(folders: list[Path], split: str) -> list[tuple[Path, str, str]]:
         ]
         return [(p, "all", "all") for p in files]
     train, val = split_real(real_panoramas(*folders))
-    select = selection_fold(train)[1]
-    camera = [p for p in train if p.group.startswith("camera:") and p not in select]
-    chosen = {"validation": val, "train": train, "selection": select, "held-out": select + camera}
+    chosen = {
+        "validation": val,
+        "train": train,
+        "selection": selection_fold(train)[1],
+        "held-out": held_out_fold(train),
+    }
     return [(p.path, p.kind, p.source_type) for p in chosen[split]]
 
 
