@@ -11,6 +11,7 @@ job runs whether or not the client stays. Beyond ``max_video_jobs`` queued or ru
 
 from __future__ import annotations
 
+import pathlib
 import shutil
 import time
 
@@ -167,12 +168,8 @@ async def post_video(
     try:
         with open(folder / jobs.INPUT, "wb") as sink:
             track = await read_video_upload(request, settings.max_video_bytes, sink)
-        if track is not None:
-            try:
-                read_known_track(track.decode("utf-8"))
-            except UnicodeDecodeError as exc:
-                raise InputError("invalid_track", "the track is not UTF-8 text") from exc
-            (folder / jobs.TRACK_IN).write_bytes(track)
+        if track is not None:  # up to 32 MB of CSV: parsed off the event loop
+            await run_in_threadpool(_keep_track, track, folder / jobs.TRACK_IN)
         info, found, notes = await run_in_threadpool(resources.jobs.probe, folder / jobs.INPUT)
         options = {
             "orientation": orientation,
@@ -206,6 +203,15 @@ async def post_video(
     return JSONResponse(
         body.model_dump(mode="json"), status_code=202, headers={"Location": f"/jobs/{job_id}"}
     )
+
+
+def _keep_track(track: bytes, path: pathlib.Path) -> None:
+    """Check a known track's CSV (``InputError`` ``invalid_track``) and write it at ``path``."""
+    try:
+        read_known_track(track.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise InputError("invalid_track", "the track is not UTF-8 text") from exc
+    path.write_bytes(track)
 
 
 def _retry_later(status: int, code: str, message: str) -> ApiError:
