@@ -144,16 +144,20 @@ class AxisChoice:
     """The frame axis chosen as up: ``probabilities``, the posterior over the frame's six
     signed axes (``AXES`` order, the frame's own); ``axis``, the chosen index, and
     ``probability``, its posterior; ``axis_up``, AxisUp's decision as it came, and ``views``,
-    the views' evidence (None without a views model); ``disputed``, whether AxisUp and the
-    views each chose another axis; ``inference_ms``, both models' passes."""
+    the views' evidence (None without a views model); ``inference_ms``, both models'
+    passes."""
 
     probabilities: np.ndarray
     axis: int
     probability: float
     axis_up: AxisDecision
     views: ViewEvidence | None
-    disputed: bool
     inference_ms: float
+
+    @property
+    def disputed(self) -> bool:
+        """Whether AxisUp and the views each chose another axis (False without the views)."""
+        return self.views is not None and self.views.axis != self.axis_up.axis
 
     @property
     def direction(self) -> np.ndarray:
@@ -271,7 +275,6 @@ def choose_axis(
         float(posterior[chosen]),
         decision,
         seen,
-        seen is not None and seen.axis != decision.axis,
         decision.inference_ms + (seen.inference_ms if seen else 0.0),
     )
     return rotation.T @ choice.direction, choice, rotation
