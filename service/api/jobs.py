@@ -308,13 +308,10 @@ def _level_loop(conn: Connection, settings: Settings) -> None:
 
 
 def video_engine(settings: Settings) -> Engine:
-    """The engine a video is levelled with: the upright models, no depth model."""
-    return Engine.load(
-        settings.models_dir,
-        settings.model_names(),
-        settings.upright_threads,
-        image_threads=settings.video_threads,
-        with_depth=False,
+    """The engine a video is levelled with: the upright models on the settings' execution
+    providers, no depth model."""
+    return settings.load_engine(
+        settings.upright_threads, image_threads=settings.video_threads, with_depth=False
     )
 
 

@@ -42,16 +42,8 @@ class Resources:
 def load_resources(settings: Settings, metrics: Metrics) -> Resources:
     """Load and warm up every model; ``RuntimeError`` naming the file on failure."""
     try:
-        engine = Engine.load(
-            settings.models_dir,
-            settings.model_names(),
-            settings.upright_threads,
-            settings.depth_threads,
-            settings.image_threads,
-            depth_views=settings.depth_views,
-            depth_models=settings.depth_models,
-            providers=settings.providers(),
-            perspective=settings.perspective(),
+        engine = settings.load_engine(
+            settings.upright_threads, settings.depth_threads, settings.image_threads
         )
     except ValueError as exc:
         raise RuntimeError(f"upright360 cannot start: {exc}") from exc

@@ -19,7 +19,7 @@ from service.inference.views import DEFAULT_VIEWS_MODEL
 from service.io.decode import DecodeLimits
 from service.io.video import DEFAULT_PRESET, ENCODERS, PRESETS, VideoLimits
 from service.pipeline.depth import DEFAULT_THRESHOLD_DEG
-from service.pipeline.engine import ModelNames
+from service.pipeline.engine import Engine, ModelNames
 from service.pipeline.metric import DEFAULT_CAMERA_HEIGHT_M
 from service.pipeline.panorama_depth import PerspectiveOptions
 
@@ -240,6 +240,29 @@ class Settings(BaseSettings):
             self.axis_model,
             self.depth_model,
             self.views_model,
+        )
+
+    def load_engine(
+        self,
+        upright_threads: int = 1,
+        depth_threads: int = 1,
+        image_threads: int = 1,
+        with_depth: bool = True,
+    ) -> Engine:
+        """The engine of these settings' models (the depth models among them, with
+        ``with_depth``), execution providers and perspective views; ``ValueError`` naming a
+        missing file or provider (``Engine.load``)."""
+        return Engine.load(
+            self.models_dir,
+            self.model_names(),
+            upright_threads,
+            depth_threads,
+            image_threads,
+            with_depth=with_depth,
+            depth_views=self.depth_views,
+            depth_models=self.depth_models,
+            providers=self.providers(),
+            perspective=self.perspective(),
         )
 
     def decode_limits(self) -> DecodeLimits:

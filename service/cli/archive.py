@@ -36,7 +36,6 @@ from service.cli.batch import (
     add_glb_options,
     add_metric_options,
     input_files,
-    load_engine,
 )
 from service.errors import InputError
 from service.inference.manifest import load_manifest
@@ -187,7 +186,7 @@ class PanoramaWorker:
 
     def __init__(self, job: dict) -> None:
         self.settings = Settings()
-        self.engine = load_engine(self.settings)
+        self.engine = self.settings.load_engine()
         self.job = Job(**job)
 
     def __call__(self, batch: dict) -> dict:
@@ -201,7 +200,7 @@ class PanoramaWorker:
 def run_local(job: Job, todo: list[tuple[str, str]]) -> Iterator[dict]:
     """The inputs one after another in this process."""
     settings = Settings()
-    engine = load_engine(settings)
+    engine = settings.load_engine()
     for path, name in todo:
         yield process_one(engine, settings, job, path, name)
 

@@ -38,7 +38,6 @@ from service.io.pixels import to_rgb8
 from service.pipeline.depth import DEFAULT_THRESHOLD_DEG
 from service.pipeline.engine import (
     UPRIGHT_CHOICES,
-    Engine,
     PipelineOptions,
     UprightOptions,
     parse_upright_vector,
@@ -69,8 +68,8 @@ class LocalRunner:
 
     def __init__(self, args: argparse.Namespace) -> None:
         self.settings = Settings()
-        self.engine = load_engine(
-            self.settings, image_threads=0, with_depth=args.command in ("depth", "pipeline")
+        self.engine = self.settings.load_engine(
+            image_threads=0, with_depth=args.command in ("depth", "pipeline")
         )
 
     def run(self, args: argparse.Namespace, path: Path) -> Iterator[tuple[str, object]]:
@@ -224,20 +223,6 @@ def add_depth_model_option(p: argparse.ArgumentParser) -> None:
         "--depth-model",
         default=None,
         help="the depth model by name (GET /models; default: the service's default)",
-    )
-
-
-def load_engine(settings: Settings, image_threads: int = 1, with_depth: bool = True) -> Engine:
-    """The engine with the settings' models (depth models and providers among them)."""
-    return Engine.load(
-        settings.models_dir,
-        settings.model_names(),
-        image_threads=image_threads,
-        with_depth=with_depth,
-        depth_views=settings.depth_views,
-        depth_models=settings.depth_models,
-        providers=settings.providers(),
-        perspective=settings.perspective(),
     )
 
 
