@@ -83,7 +83,7 @@ def regression_head(workdir: Path, epochs: int) -> None:
     torch.manual_seed(0)
     bank = open_crop_bank(workdir / "crops")
     features = np.load(workdir / "features.npy", mmap_mode="r")
-    up = np.asarray(bank.up, np.float32)
+    up = np.array(bank.up, np.float32)
     up /= np.linalg.norm(up, axis=1, keepdims=True)
     fit = np.sort(np.concatenate([bank.part("fit"), bank.part("synthetic")]))
     held_out = {part: bank.part(part) for part in ("selection", "camera")}
